@@ -1,0 +1,58 @@
+cmake_minimum_required(VERSION 3.20)
+project(imbue VERSION 0.1.0 LANGUAGES CXX)
+
+option(IMBUE_BUILD_TESTS "Build the unit tests" ON)
+option(IMBUE_BUILD_BENCHMARKS "Build the Google Benchmark suite" OFF)
+option(IMBUE_NATIVE "Tune for this CPU (-march=native); the binary may not run elsewhere" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+
+add_library(imbue
+  src/env/grid_navigation.cc
+  src/replay/replay_buffer.cc
+  src/algo/exploration.cc
+  src/algo/maddpg.cc
+  src/config/config.cc
+  src/train/trainer.cc
+  src/train/run.cc
+  src/io/files.cc
+  src/io/checkpoint.cc
+  src/analysis/shortest_path.cc
+  src/analysis/characterization.cc
+)
+target_include_directories(imbue PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(imbue
+  PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  PRIVATE tomlplusplus::tomlplusplus)
+target_compile_options(imbue PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
+if(IMBUE_NATIVE)
+  target_compile_options(imbue PUBLIC -march=native)
+endif()
+
+add_executable(imbue_cli apps/imbue/main.cc)
+set_target_properties(imbue_cli PROPERTIES OUTPUT_NAME imbue)
+target_link_libraries(imbue_cli PRIVATE imbue CLI11::CLI11)
+
+if(IMBUE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+if(IMBUE_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

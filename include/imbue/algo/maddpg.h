@@ -1,0 +1,110 @@
+#pragma once
+// Action-regularized MADDPG: Algorithm 1 of the paper. Per-agent actors mu_i,
+// centralized critics Q_i(o_1..o_N, a_1..a_N), target copies of both with soft
+// updates, and an actor loss -Q_i + lambda_i R(mu_i, pi0_i) (Eq. multi_agent).
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "imbue/algo/losses.h"
+#include "imbue/algo/regularizer.h"
+#include "imbue/nn/adam.h"
+#include "imbue/nn/mlp.h"
+#include "imbue/replay/replay_buffer.h"
+
+namespace imbue {
+
+enum class OtherActions {
+  kCurrentPolicies,  // a_j = mu_j(o_j) for j != i in agent i's actor update: the paper.
+  kReplay,           // a_j from the replay batch: Lowe et al.'s MADDPG.
+};
+
+const char* OtherActionsName(OtherActions other);
+bool ParseOtherActions(const std::string& name, OtherActions* other);
+
+struct AgentSpec {
+  std::vector<double> prior;  // pi0_i over the M actions; sums to 1.
+  double lambda = 2.0;        // lambda_i; 0 is plain MADDPG.
+};
+
+struct MaddpgConfig {
+  double gamma = 0.95;  // Discount; larger looks further ahead, slower to fit.
+  double tau = 0.06;    // Soft target update rate; larger tracks faster, less stable.
+  RegularizerKind regularizer = RegularizerKind::kBatchMeanL2;
+  double kl_floor = 1e-3;  // Prior floor inside the KL: penalty ~ log(1/floor) for pi0_j = 0.
+  OtherActions other_actions = OtherActions::kCurrentPolicies;
+  int hidden_width = 200;  // Both actor and critic.
+  int hidden_layers = 2;
+  nn::AdamConfig actor_optimizer = {0.04};
+  nn::AdamConfig critic_optimizer = {0.06};
+  int batch_size = 256;
+  double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
+};
+
+// One agent's networks and optimizers.
+struct MaddpgAgent {
+  AgentSpec spec;
+  Eigen::VectorXf prior;
+  nn::Mlp actor;
+  nn::Mlp critic;
+  nn::Mlp target_actor;
+  nn::Mlp target_critic;
+  nn::Adam actor_optimizer;
+  nn::Adam critic_optimizer;
+};
+
+// What one update measured for one agent.
+struct AgentUpdateStats {
+  double critic_loss = 0;
+  double actor_loss = 0;
+  double regularizer_loss = 0;    // The penalty R before lambda.
+  Eigen::VectorXf mean_action;    // Batch mean of mu_i(o_i) [M].
+};
+
+class Maddpg {
+ public:
+  Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents, int observation_size,
+         int num_actions, uint64_t seed);
+
+  // The deterministic action distributions mu_i(o_i) for every agent.
+  // observations [obs_size, N] -> distributions [M, N].
+  void Act(const Eigen::MatrixXf& observations, Eigen::MatrixXf& distributions);
+
+  // One update on a batch: for every agent a critic step, an actor step and a
+  // soft target update. stats receives one entry per agent.
+  void Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& stats);
+
+  int num_agents() const { return static_cast<int>(agents_.size()); }
+  int observation_size() const { return observation_size_; }
+  int num_actions() const { return num_actions_; }
+  const MaddpgConfig& config() const { return config_; }
+  MaddpgAgent& agent(int i) { return agents_[i]; }
+  const MaddpgAgent& agent(int i) const { return agents_[i]; }
+
+  // Every network's shape, in checkpoint order (actor, critic, targets per agent).
+  std::vector<nn::Mlp*> Networks();
+
+ private:
+  MaddpgConfig config_;
+  int observation_size_;
+  int num_actions_;
+  std::vector<MaddpgAgent> agents_;
+
+  // Reused buffers: no allocation once the batch shape is known.
+  Eigen::MatrixXf critic_input_;       // [N*obs + N*M, B]: o, a from the batch.
+  Eigen::MatrixXf next_critic_input_;  // [N*obs + N*M, B]: o', mu'(o').
+  Eigen::MatrixXf actor_input_;        // [N*obs + N*M, B]: o, other agents' actions.
+  Eigen::MatrixXf policy_actions_;     // [N*M, B]: current mu_j(o_j).
+  Eigen::MatrixXf agent_actions_;      // [M, B]
+  Eigen::MatrixXf saved_actions_;      // [M, B]: agent i's rows of actor_input_ while it is updated.
+  Eigen::MatrixXf target_q_;           // [1, B]
+  Eigen::MatrixXf td_target_;          // [1, B]
+  Eigen::MatrixXf scratch_a_, scratch_b_;
+  Eigen::MatrixXf act_column_, act_out_;
+  LossScratch<float> loss_scratch_;
+};
+
+}  // namespace imbue

@@ -1,0 +1,72 @@
+#pragma once
+// The action regularizer: given the batch of action distributions mu [M, B] and
+// a state-independent prior pi0 [M], return the penalty and its gradient with
+// respect to mu. The algorithm adds lambda times that gradient to the actor's
+// output gradient. Each kind is one small function.
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "imbue/nn/layers.h"
+
+namespace imbue {
+
+enum class RegularizerKind {
+  // The paper's L: (1/M) sum_j (mean_B mu_j - pi0_j)^2. Penalizes the batch mean,
+  // so a forbidden action taken in a few states barely moves it.
+  kBatchMeanL2,
+  // (1/B) sum_b (1/M) sum_j (mu_j(o_b) - pi0_j)^2: the same distance per state.
+  kPerStateL2,
+  // (1/B) sum_b KL(mu(o_b) || max(pi0, floor)): zero-forcing, so an action whose
+  // prior is 0 costs about log(1/floor) per unit of probability in every state.
+  kPerStateKl,
+};
+
+const char* RegularizerKindName(RegularizerKind kind);
+bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind);
+
+// Smallest probability fed to the logarithm: a softmax output can underflow to 0.
+inline constexpr double kMinProbability = 1e-30;
+
+// Returns the penalty; writes dPenalty/dmu [M, B] into *gradient when given.
+template <class S>
+S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Vector<S>& prior,
+                     S kl_floor, nn::Matrix<S>* gradient) {
+  const Eigen::Index actions = mu.rows();
+  const Eigen::Index batch = mu.cols();
+  const S inv_m = S(1) / static_cast<S>(actions);
+  const S inv_b = S(1) / static_cast<S>(batch);
+  if (gradient != nullptr) gradient->resize(actions, batch);
+  switch (kind) {
+    case RegularizerKind::kBatchMeanL2: {
+      // L = (1/M) sum_j (mbar_j - p_j)^2;  dL/dmu_jb = (2/(M B)) (mbar_j - p_j)
+      const nn::Vector<S> diff = mu.rowwise().mean() - prior;
+      if (gradient != nullptr) gradient->colwise() = (S(2) * inv_m * inv_b) * diff;
+      return inv_m * diff.squaredNorm();
+    }
+    case RegularizerKind::kPerStateL2: {
+      // L = (1/(M B)) sum_jb (mu_jb - p_j)^2;  dL/dmu_jb = (2/(M B)) (mu_jb - p_j)
+      const nn::Matrix<S> diff = mu.colwise() - prior;
+      if (gradient != nullptr) *gradient = (S(2) * inv_m * inv_b) * diff;
+      return inv_m * inv_b * diff.squaredNorm();
+    }
+    case RegularizerKind::kPerStateKl: {
+      // L = (1/B) sum_jb mu_jb log(mu_jb / q_j);  dL/dmu_jb = (1/B)(log(mu_jb / q_j) + 1)
+      const nn::Vector<S> log_q = prior.cwiseMax(kl_floor).array().log().matrix();
+      S penalty = 0;
+      for (Eigen::Index b = 0; b < batch; ++b) {
+        for (Eigen::Index j = 0; j < actions; ++j) {
+          const S p = std::max(mu(j, b), static_cast<S>(kMinProbability));
+          const S log_ratio = std::log(p) - log_q(j);
+          penalty += mu(j, b) * log_ratio;
+          if (gradient != nullptr) (*gradient)(j, b) = inv_b * (log_ratio + S(1));
+        }
+      }
+      return inv_b * penalty;
+    }
+  }
+  return 0;
+}
+
+}  // namespace imbue

@@ -1,0 +1,66 @@
+#pragma once
+// A run's whole configuration: one plain struct per component, gathered in
+// RunConfig, read from TOML with every key typed and range-checked.
+//
+// Errors are values: LoadRunConfig returns the config or one message naming the
+// key path (e.g. "agents[1].prior") and what was expected.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "imbue/algo/exploration.h"
+#include "imbue/algo/maddpg.h"
+#include "imbue/env/grid_navigation.h"
+
+namespace imbue {
+
+struct TrainConfig {
+  int iterations = 3000;
+  int steps_per_iteration = 256;   // Joint environment steps collected per iteration.
+  int updates_per_iteration = 2;   // Gradient updates (batches) per iteration.
+  int test_interval = 10;          // Iterations between testing-return measurements.
+  int test_episodes = 10;          // Deterministic episodes per testing-return measurement.
+  int threads = 1;                 // Eigen threads for the updates.
+};
+
+struct RunConfig {
+  std::string name = "run";
+  uint64_t seed = 1;
+  EnvConfig env;
+  std::vector<AgentSpec> agents;  // env.num_agents == agents.size().
+  MaddpgConfig algo;
+  double default_lambda = 2.0;    // algo.lambda: the lambda of agents that name none.
+  std::vector<bool> agent_sets_lambda;  // Whether agents[i] gave its own lambda.
+  ExplorationConfig explore;
+  int replay_capacity = 2048;
+  TrainConfig train;
+};
+
+struct ConfigOverride {
+  std::string key;    // Dotted path: "train.iterations", "agents[1].prior" or "agents.1.prior".
+  std::string value;  // A TOML value ("3", "[0, 0.6, 0.4]", "\"full\""); bare words are strings.
+};
+
+// Parses "key=value" as given to --set.
+std::optional<ConfigOverride> ParseOverride(const std::string& text, std::string* error);
+
+struct ConfigResult {
+  std::optional<RunConfig> config;
+  std::string error;  // Set exactly when config is empty.
+};
+
+// Reads a TOML file, applies the overrides in order, validates every key.
+ConfigResult LoadRunConfig(const std::string& path, const std::vector<ConfigOverride>& overrides = {});
+// The same from TOML text; source names it in messages.
+ConfigResult ParseRunConfig(const std::string& toml_text, const std::string& source,
+                            const std::vector<ConfigOverride>& overrides = {});
+
+// The resolved config as TOML that LoadRunConfig reads back to an equal config.
+std::string RunConfigToToml(const RunConfig& config);
+
+// Levenshtein distance, for "did you mean" suggestions.
+int EditDistance(const std::string& a, const std::string& b);
+
+}  // namespace imbue

@@ -1,0 +1,60 @@
+#pragma once
+// Adam (Kingma & Ba, 2015) over one flat parameter vector. The optimizer owns a
+// single step counter, so bias correction advances once per step, not per tensor.
+
+#include <cmath>
+#include <cstdint>
+
+#include "imbue/nn/layers.h"
+
+namespace imbue::nn {
+
+struct AdamConfig {
+  double learning_rate = 1e-3;
+  double beta1 = 0.9;    // Decay of the first-moment (mean) estimate.
+  double beta2 = 0.999;  // Decay of the second-moment (uncentred variance) estimate.
+  double epsilon = 1e-8;  // Added to sqrt(v_hat); guards against division by zero.
+};
+
+template <class S>
+class BasicAdam {
+ public:
+  BasicAdam() = default;
+  BasicAdam(const AdamConfig& config, Eigen::Index size) : config_(config) {
+    first_moment_.setZero(size);
+    second_moment_.setZero(size);
+  }
+
+  // m <- b1 m + (1-b1) g;  v <- b2 v + (1-b2) g^2;
+  // p <- p - lr * (m / (1-b1^t)) / (sqrt(v / (1-b2^t)) + eps)
+  void Step(Vector<S>& parameters, const Vector<S>& gradients) {
+    ++step_;
+    const S b1 = static_cast<S>(config_.beta1);
+    const S b2 = static_cast<S>(config_.beta2);
+    first_moment_ = b1 * first_moment_ + (S(1) - b1) * gradients;
+    second_moment_ = b2 * second_moment_ + (S(1) - b2) * gradients.cwiseAbs2();
+    const S correction1 = static_cast<S>(1.0 - std::pow(config_.beta1, static_cast<double>(step_)));
+    const S correction2 = static_cast<S>(1.0 - std::pow(config_.beta2, static_cast<double>(step_)));
+    const S step_size = static_cast<S>(config_.learning_rate) / correction1;
+    const S inv_sqrt_correction2 = S(1) / std::sqrt(correction2);
+    const S epsilon = static_cast<S>(config_.epsilon);
+    parameters.array() -= step_size * first_moment_.array() /
+                          (second_moment_.array().sqrt() * inv_sqrt_correction2 + epsilon);
+  }
+
+  int64_t step() const { return step_; }
+  const AdamConfig& config() const { return config_; }
+  Vector<S>& first_moment() { return first_moment_; }
+  Vector<S>& second_moment() { return second_moment_; }
+  void set_step(int64_t step) { step_ = step; }
+
+ private:
+  AdamConfig config_;
+  Vector<S> first_moment_;
+  Vector<S> second_moment_;
+  int64_t step_ = 0;
+};
+
+using Adam = BasicAdam<float>;
+
+}  // namespace imbue::nn

@@ -1,0 +1,67 @@
+#pragma once
+// The layer set of imbue's networks as free functions on Eigen expressions.
+// Layout: features along rows, the batch along columns, so x is [in, batch].
+// Each backward formula sits as a one-line comment above the code computing it.
+
+#include <Eigen/Core>
+
+namespace imbue::nn {
+
+template <class S>
+using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+template <class S>
+using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+
+// y = W x + b        W [out, in], b [out], x [in, B], y [out, B]
+template <class W, class B, class X, class Y>
+void LinearForward(const W& w, const B& b, const X& x, Y&& y) {
+  y.noalias() = w * x;
+  y.colwise() += b;
+}
+
+// dW += dy x^T; db += rowsum(dy)
+template <class DY, class X, class DW, class DB>
+void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db) {
+  dw.noalias() += dy * x.transpose();
+  db.noalias() += dy.rowwise().sum();
+}
+
+// dx = W^T dy
+template <class W, class DY, class DX>
+void LinearBackwardInput(const W& w, const DY& dy, DX&& dx) {
+  dx.noalias() = w.transpose() * dy;
+}
+
+// y = max(x, 0)
+template <class X, class Y>
+void ReluForward(const X& x, Y&& y) {
+  y = x.cwiseMax(typename X::Scalar(0));
+}
+
+// dx = dy * [y > 0]; y is the forward output, which is positive exactly where x is.
+template <class Y, class DY, class DX>
+void ReluBackward(const Y& y, const DY& dy, DX&& dx) {
+  using S = typename Y::Scalar;
+  dx = (y.array() > S(0)).select(dy.array(), S(0)).matrix();
+}
+
+// y_j = exp(x_j - max x) / sum_k exp(x_k - max x), per column.
+template <class X, class Y>
+void SoftmaxForward(const X& x, Y&& y) {
+  for (Eigen::Index b = 0; b < x.cols(); ++b) {
+    const auto column_max = x.col(b).maxCoeff();
+    y.col(b) = (x.col(b).array() - column_max).exp().matrix();
+    y.col(b) /= y.col(b).sum();
+  }
+}
+
+// dx = y * (dy - <dy, y>), per column; the softmax Jacobian is diag(y) - y y^T.
+template <class Y, class DY, class DX>
+void SoftmaxBackward(const Y& y, const DY& dy, DX&& dx) {
+  for (Eigen::Index b = 0; b < y.cols(); ++b) {
+    const auto inner = y.col(b).dot(dy.col(b));
+    dx.col(b) = (y.col(b).array() * (dy.col(b).array() - inner)).matrix();
+  }
+}
+
+}  // namespace imbue::nn

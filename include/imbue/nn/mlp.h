@@ -1,0 +1,177 @@
+#pragma once
+// A multilayer perceptron on Eigen: Linear -> ReLU -> ... -> Linear -> output
+// activation. The network owns one flat parameter vector and one flat gradient
+// vector; every layer's W and b are views into them, so Adam, soft target
+// updates, checkpoints and NaN checks each touch one contiguous array.
+
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+#include "imbue/core/rng.h"
+#include "imbue/nn/layers.h"
+
+namespace imbue::nn {
+
+enum class OutputActivation { kIdentity, kSoftmax };
+
+struct MlpShape {
+  int input = 1;
+  int hidden_width = 64;
+  int hidden_layers = 2;
+  int output = 1;
+  OutputActivation output_activation = OutputActivation::kIdentity;
+
+  friend bool operator==(const MlpShape&, const MlpShape&) = default;
+};
+
+template <class S>
+class BasicMlp {
+ public:
+  using MatrixS = Matrix<S>;
+  using VectorS = Vector<S>;
+  using MatrixMap = Eigen::Map<MatrixS>;
+  using VectorMap = Eigen::Map<VectorS>;
+
+  BasicMlp() = default;
+
+  // Weights and biases ~ U(-1/sqrt(fan_in), 1/sqrt(fan_in)), as PyTorch's Linear.
+  BasicMlp(const MlpShape& shape, Rng& rng) : shape_(shape) {
+    if (shape.input < 1 || shape.hidden_width < 1 || shape.hidden_layers < 0 || shape.output < 1) {
+      throw std::invalid_argument("MlpShape: sizes must be positive");
+    }
+    std::vector<int> widths = {shape.input};
+    for (int k = 0; k < shape.hidden_layers; ++k) widths.push_back(shape.hidden_width);
+    widths.push_back(shape.output);
+    Eigen::Index offset = 0;
+    for (size_t k = 0; k + 1 < widths.size(); ++k) {
+      layers_.push_back({widths[k], widths[k + 1], offset});
+      offset += static_cast<Eigen::Index>(widths[k]) * widths[k + 1] + widths[k + 1];
+    }
+    parameters_.resize(offset);
+    gradients_.setZero(offset);
+    for (const Layer& layer : layers_) {
+      const double bound = 1.0 / std::sqrt(static_cast<double>(layer.in));
+      const Eigen::Index count = static_cast<Eigen::Index>(layer.in) * layer.out + layer.out;
+      for (Eigen::Index p = 0; p < count; ++p) {
+        parameters_[layer.offset + p] = static_cast<S>((2.0 * rng.Uniform() - 1.0) * bound);
+      }
+    }
+    activations_.resize(layers_.size() + 1);
+    deltas_.resize(2);
+  }
+
+  const MlpShape& shape() const { return shape_; }
+  Eigen::Index num_parameters() const { return parameters_.size(); }
+  VectorS& parameters() { return parameters_; }
+  const VectorS& parameters() const { return parameters_; }
+  VectorS& gradients() { return gradients_; }
+  const VectorS& gradients() const { return gradients_; }
+  int num_layers() const { return static_cast<int>(layers_.size()); }
+
+  // Layer k's weights [out, in] and bias [out], as views of the flat storage.
+  MatrixMap weights(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
+  VectorMap bias(int k) { return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
+  MatrixMap weight_gradients(int k) { return {gradients_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
+  VectorMap bias_gradients(int k) { return {gradients_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
+
+  void ZeroGradients() { gradients_.setZero(); }
+
+  // Forward pass that caches every layer's output for Backward. x: [input, B].
+  // Returns the output [output, B], valid until the next Forward.
+  template <class X>
+  const MatrixS& Forward(const X& x) {
+    activations_[0] = x;
+    for (int k = 0; k < num_layers(); ++k) {
+      MatrixS& out = activations_[k + 1];
+      out.resize(layers_[k].out, x.cols());
+      LinearForward(weights(k), bias(k), activations_[k], out);
+      Activate(k, out);
+    }
+    return activations_.back();
+  }
+
+  // The output of the last Forward [output, B].
+  const MatrixS& output() const { return activations_.back(); }
+
+  // Inference without touching the cache; scratch buffers are the caller's.
+  // x: [input, B]; y: [output, B].
+  template <class X>
+  void Infer(const X& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b) {
+    const MatrixS* in = nullptr;
+    for (int k = 0; k < num_layers(); ++k) {
+      MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
+      out.resize(layers_[k].out, x.cols());
+      if (k == 0) {
+        LinearForward(weights(k), bias(k), x, out);
+      } else {
+        LinearForward(weights(k), bias(k), *in, out);
+      }
+      Activate(k, out);
+      in = &out;
+    }
+  }
+
+  // Backward pass from d_output = dLoss/d(output) [output, B] of the last Forward.
+  // accumulate_parameter_gradients adds dLoss/dtheta to gradients(); d_input, if
+  // given, receives dLoss/dx [input, B]. An actor update needs only d_input of the
+  // critic, so the critic's weight gradients are skipped there.
+  void Backward(const MatrixS& d_output, bool accumulate_parameter_gradients, MatrixS* d_input) {
+    MatrixS* delta = &deltas_[0];
+    MatrixS* next = &deltas_[1];
+    if (shape_.output_activation == OutputActivation::kSoftmax) {
+      delta->resize(d_output.rows(), d_output.cols());
+      SoftmaxBackward(activations_.back(), d_output, *delta);
+    } else {
+      *delta = d_output;
+    }
+    for (int k = num_layers() - 1; k >= 0; --k) {
+      // delta holds dLoss/d(pre-activation of layer k).
+      if (accumulate_parameter_gradients) {
+        LinearBackwardParams(*delta, activations_[k], weight_gradients(k), bias_gradients(k));
+      }
+      if (k == 0) {
+        if (d_input != nullptr) LinearBackwardInput(weights(0), *delta, *d_input);
+        break;
+      }
+      next->resize(layers_[k].in, delta->cols());
+      LinearBackwardInput(weights(k), *delta, *next);
+      ReluBackward(activations_[k], *next, *next);
+      std::swap(delta, next);
+    }
+  }
+
+ private:
+  struct Layer {
+    int in;
+    int out;
+    Eigen::Index offset;
+  };
+
+  Eigen::Index WeightCount(int k) const { return static_cast<Eigen::Index>(layers_[k].in) * layers_[k].out; }
+
+  void Activate(int k, MatrixS& out) const {
+    if (k < num_layers() - 1) {
+      ReluForward(out, out);
+    } else if (shape_.output_activation == OutputActivation::kSoftmax) {
+      SoftmaxForward(out, out);
+    }
+  }
+
+  MlpShape shape_;
+  std::vector<Layer> layers_;
+  VectorS parameters_;
+  VectorS gradients_;
+  std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
+  std::vector<MatrixS> deltas_;       // Two ping-pong buffers for Backward.
+};
+
+using Mlp = BasicMlp<float>;
+
+// target <- tau * source + (1 - tau) * target, over the flat parameter vectors.
+template <class S>
+void SoftUpdate(const BasicMlp<S>& source, S tau, BasicMlp<S>& target) {
+  target.parameters() = tau * source.parameters() + (S(1) - tau) * target.parameters();
+}
+
+}  // namespace imbue::nn

@@ -1,0 +1,63 @@
+#pragma once
+// A FIFO ring of joint transitions (o, a, r, o', arrived') for N agents, sampled
+// uniformly with replacement from a caller-owned generator.
+//
+// Storage is one column per slot, agents stacked along the rows:
+// observations [N * obs_size, capacity], actions [N * M, capacity]. A sampled
+// batch therefore concatenates straight into a centralized critic's input.
+
+#include <cstdint>
+
+#include <Eigen/Core>
+
+#include "imbue/core/rng.h"
+
+namespace imbue {
+
+struct ReplayBatch {
+  Eigen::MatrixXf observations;       // [N * obs_size, B]
+  Eigen::MatrixXf actions;            // [N * M, B]
+  Eigen::MatrixXf rewards;            // [N, B]
+  Eigen::MatrixXf next_observations;  // [N * obs_size, B]
+  Eigen::MatrixXf next_arrived;       // [N, B], 1 where agent i had arrived after the step
+};
+
+class ReplayBuffer {
+ public:
+  ReplayBuffer(int capacity, int num_agents, int observation_size, int num_actions);
+
+  // observations/next_observations: [obs_size, N]; actions: [M, N]; rewards and
+  // next_arrived: N entries. Overwrites the oldest transition once full.
+  void Add(const Eigen::MatrixXf& observations, const Eigen::MatrixXf& actions, const float* rewards,
+           const Eigen::MatrixXf& next_observations, const uint8_t* next_arrived);
+
+  // Fills *batch with batch_size transitions drawn uniformly with replacement.
+  void Sample(int batch_size, Rng& rng, ReplayBatch* batch) const;
+
+  int size() const { return size_; }
+  int capacity() const { return capacity_; }
+  int next_slot() const { return next_; }
+
+  // The raw storage, for checkpoints and tests.
+  Eigen::MatrixXf& observations() { return observations_; }
+  Eigen::MatrixXf& actions() { return actions_; }
+  Eigen::MatrixXf& rewards() { return rewards_; }
+  Eigen::MatrixXf& next_observations() { return next_observations_; }
+  Eigen::MatrixXf& next_arrived() { return next_arrived_; }
+  void RestorePosition(int size, int next) { size_ = size; next_ = next; }
+
+ private:
+  int capacity_;
+  int num_agents_;
+  int observation_size_;
+  int num_actions_;
+  int size_ = 0;
+  int next_ = 0;
+  Eigen::MatrixXf observations_;
+  Eigen::MatrixXf actions_;
+  Eigen::MatrixXf rewards_;
+  Eigen::MatrixXf next_observations_;
+  Eigen::MatrixXf next_arrived_;
+};
+
+}  // namespace imbue

@@ -1,0 +1,76 @@
+#pragma once
+// The training loop of Algorithm 1: each iteration collects steps_per_iteration
+// joint environment steps with the behaviour policy (episodes continue across
+// iterations), then runs updates_per_iteration MADDPG updates on uniform batches.
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "imbue/algo/maddpg.h"
+#include "imbue/config/config.h"
+#include "imbue/env/grid_navigation.h"
+#include "imbue/replay/replay_buffer.h"
+
+namespace imbue {
+
+struct IterationMetrics {
+  int iteration = 0;            // 1-based.
+  int64_t env_steps = 0;        // Joint environment steps so far.
+  int episodes_ended = 0;       // Episodes that ended during this iteration.
+  double train_return = 0;      // Mean over those episodes of the agents' summed return; NaN if none.
+  std::optional<double> test_return;  // Deterministic policy, measured every test_interval.
+  double rollout_seconds = 0;
+  double update_seconds = 0;
+  std::vector<AgentUpdateStats> agents;  // Averaged over the iteration's updates.
+};
+
+// The independent random streams of a run, all forked from the run's seed.
+struct RunSeeds {
+  uint64_t init;    // Network initialization.
+  uint64_t env;     // Training episodes' destinations.
+  uint64_t noise;   // Exploration.
+  uint64_t sample;  // Replay sampling.
+  uint64_t test;    // Testing-return episodes.
+  static RunSeeds FromSeed(uint64_t seed);
+};
+
+class Trainer {
+ public:
+  explicit Trainer(const RunConfig& config);
+
+  // Runs one iteration and returns what it measured.
+  IterationMetrics RunIteration();
+
+  // Mean summed return of the deterministic policy over `episodes` fresh episodes
+  // drawn from the testing stream.
+  double TestReturn(int episodes);
+
+  int iteration() const { return iteration_; }
+  const RunConfig& config() const { return config_; }
+  Maddpg& maddpg() { return maddpg_; }
+
+ private:
+  RunConfig config_;
+  GridNavigation env_;
+  GridNavigation test_env_;
+  Maddpg maddpg_;
+  ReplayBuffer replay_;
+  Rng noise_rng_;
+  Rng sample_rng_;
+  int iteration_ = 0;
+  int64_t env_steps_ = 0;
+  std::vector<double> episode_returns_;  // Per agent, of the running episode.
+
+  // Reused buffers.
+  Eigen::MatrixXf observations_;   // [obs, N]
+  Eigen::MatrixXf distributions_;  // [M, N]
+  Eigen::MatrixXf stored_actions_; // [M, N]
+  std::vector<int> executed_;
+  ReplayBatch batch_;
+  std::vector<AgentUpdateStats> update_stats_;
+};
+
+}  // namespace imbue

@@ -1,0 +1,74 @@
+#include "imbue/algo/exploration.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "imbue/algo/regularizer.h"
+
+namespace imbue {
+
+const char* ExplorationKindName(ExplorationKind kind) {
+  return kind == ExplorationKind::kGaussian ? "gaussian" : "gumbel";
+}
+
+bool ParseExplorationKind(const std::string& name, ExplorationKind* kind) {
+  if (name == "gaussian") *kind = ExplorationKind::kGaussian;
+  else if (name == "gumbel") *kind = ExplorationKind::kGumbel;
+  else return false;
+  return true;
+}
+
+const char* StoredActionName(StoredAction stored) {
+  return stored == StoredAction::kBehaviour ? "behaviour" : "executed";
+}
+
+bool ParseStoredAction(const std::string& name, StoredAction* stored) {
+  if (name == "behaviour") *stored = StoredAction::kBehaviour;
+  else if (name == "executed") *stored = StoredAction::kExecuted;
+  else return false;
+  return true;
+}
+
+double NoiseScale(const ExplorationConfig& config, int iteration, int total_iterations) {
+  const double decay_iterations = config.decay_fraction * total_iterations;
+  if (decay_iterations <= 0.0) return config.sigma_end;
+  const double progress = std::min(1.0, iteration / decay_iterations);
+  return config.sigma_start + (config.sigma_end - config.sigma_start) * progress;
+}
+
+int Argmax(const Eigen::Ref<const Eigen::VectorXf>& values) {
+  int best = 0;
+  for (int j = 1; j < values.size(); ++j) {
+    if (values(j) > values(best)) best = j;
+  }
+  return best;
+}
+
+int Explore(const ExplorationConfig& config, double sigma, const Eigen::Ref<const Eigen::VectorXf>& mu,
+            Rng& rng, Eigen::Ref<Eigen::VectorXf> stored) {
+  const Eigen::Index actions = mu.size();
+  int executed = 0;
+  if (config.kind == ExplorationKind::kGaussian) {
+    for (Eigen::Index j = 0; j < actions; ++j) {
+      stored(j) = mu(j) + static_cast<float>(sigma * rng.Normal());
+    }
+    executed = Argmax(stored);
+  } else {
+    for (Eigen::Index j = 0; j < actions; ++j) {
+      const double log_p = std::log(std::max(static_cast<double>(mu(j)), kMinProbability));
+      stored(j) = static_cast<float>((log_p + rng.Gumbel()) / config.temperature);
+    }
+    // Taken before the softmax, which could round two large gaps to equal zeros.
+    executed = Argmax(stored);
+    stored.array() -= stored.maxCoeff();
+    stored = stored.array().exp().matrix();
+    stored /= stored.sum();
+  }
+  if (config.stored == StoredAction::kExecuted) {
+    stored.setZero();
+    stored(executed) = 1.0f;
+  }
+  return executed;
+}
+
+}  // namespace imbue

@@ -1,0 +1,151 @@
+#include "imbue/algo/maddpg.h"
+
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace imbue {
+
+const char* RegularizerKindName(RegularizerKind kind) {
+  switch (kind) {
+    case RegularizerKind::kBatchMeanL2: return "batch_mean_l2";
+    case RegularizerKind::kPerStateL2: return "per_state_l2";
+    case RegularizerKind::kPerStateKl: return "per_state_kl";
+  }
+  return "?";
+}
+
+bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind) {
+  for (RegularizerKind k : {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
+                            RegularizerKind::kPerStateKl}) {
+    if (name == RegularizerKindName(k)) {
+      *kind = k;
+      return true;
+    }
+  }
+  return false;
+}
+
+const char* OtherActionsName(OtherActions other) {
+  return other == OtherActions::kCurrentPolicies ? "current" : "replay";
+}
+
+bool ParseOtherActions(const std::string& name, OtherActions* other) {
+  if (name == "current") *other = OtherActions::kCurrentPolicies;
+  else if (name == "replay") *other = OtherActions::kReplay;
+  else return false;
+  return true;
+}
+
+Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents, int observation_size,
+               int num_actions, uint64_t seed)
+    : config_(config), observation_size_(observation_size), num_actions_(num_actions) {
+  const int n = static_cast<int>(agents.size());
+  if (n < 1) throw std::invalid_argument("Maddpg: no agents");
+  Rng init_rng(seed);
+  const nn::MlpShape actor_shape = {observation_size, config.hidden_width, config.hidden_layers,
+                                    num_actions, nn::OutputActivation::kSoftmax};
+  const nn::MlpShape critic_shape = {n * (observation_size + num_actions), config.hidden_width,
+                                     config.hidden_layers, 1, nn::OutputActivation::kIdentity};
+  for (const AgentSpec& spec : agents) {
+    if (static_cast<int>(spec.prior.size()) != num_actions) {
+      throw std::invalid_argument(fmt::format("Maddpg: prior has {} entries, expected {}",
+                                              spec.prior.size(), num_actions));
+    }
+    MaddpgAgent agent;
+    agent.spec = spec;
+    agent.prior.resize(num_actions);
+    for (int j = 0; j < num_actions; ++j) agent.prior(j) = static_cast<float>(spec.prior[j]);
+    agent.actor = nn::Mlp(actor_shape, init_rng);
+    agent.critic = nn::Mlp(critic_shape, init_rng);
+    agent.target_actor = agent.actor;  // theta' <- theta
+    agent.target_critic = agent.critic;
+    agent.actor_optimizer = nn::Adam(config.actor_optimizer, agent.actor.num_parameters());
+    agent.critic_optimizer = nn::Adam(config.critic_optimizer, agent.critic.num_parameters());
+    agents_.push_back(std::move(agent));
+  }
+}
+
+std::vector<nn::Mlp*> Maddpg::Networks() {
+  std::vector<nn::Mlp*> networks;
+  for (MaddpgAgent& agent : agents_) {
+    networks.insert(networks.end(), {&agent.actor, &agent.critic, &agent.target_actor, &agent.target_critic});
+  }
+  return networks;
+}
+
+void Maddpg::Act(const Eigen::MatrixXf& observations, Eigen::MatrixXf& distributions) {
+  distributions.resize(num_actions_, num_agents());
+  for (int i = 0; i < num_agents(); ++i) {
+    act_column_ = observations.col(i);
+    agents_[i].actor.Infer(act_column_, act_out_, scratch_a_, scratch_b_);
+    distributions.col(i) = act_out_;
+  }
+}
+
+void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& stats) {
+  const int n = num_agents();
+  const int m = num_actions_;
+  const int obs_rows = n * observation_size_;
+  const Eigen::Index b = batch.observations.cols();
+  stats.resize(n);
+
+  critic_input_.resize(obs_rows + n * m, b);
+  critic_input_.topRows(obs_rows) = batch.observations;
+  critic_input_.bottomRows(n * m) = batch.actions;
+
+  // Target actions mu'_j(o'_j), once per batch for all agents.
+  next_critic_input_.resize(obs_rows + n * m, b);
+  next_critic_input_.topRows(obs_rows) = batch.next_observations;
+  for (int j = 0; j < n; ++j) {
+    agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
+                                  agent_actions_, scratch_a_, scratch_b_);
+    next_critic_input_.middleRows(obs_rows + j * m, m) = agent_actions_;
+  }
+
+  // The other agents' actions in the actor updates, also once per batch.
+  actor_input_.resize(obs_rows + n * m, b);
+  actor_input_.topRows(obs_rows) = batch.observations;
+  if (config_.other_actions == OtherActions::kCurrentPolicies) {
+    for (int j = 0; j < n; ++j) {
+      agents_[j].actor.Infer(batch.observations.middleRows(j * observation_size_, observation_size_),
+                             agent_actions_, scratch_a_, scratch_b_);
+      actor_input_.middleRows(obs_rows + j * m, m) = agent_actions_;
+    }
+  } else {
+    actor_input_.bottomRows(n * m) = batch.actions;
+  }
+
+  const float gamma = static_cast<float>(config_.gamma);
+  const float tau = static_cast<float>(config_.tau);
+  const float reward_scale = static_cast<float>(config_.reward_scale);
+  for (int i = 0; i < n; ++i) {
+    MaddpgAgent& agent = agents_[i];
+    AgentUpdateStats& stat = stats[i];
+
+    // y_i = s r_i + gamma (1 - arrived'_i) Q'_i(o', mu'(o')); truncation bootstraps.
+    agent.target_critic.Infer(next_critic_input_, target_q_, scratch_a_, scratch_b_);
+    td_target_ = reward_scale * batch.rewards.row(i) +
+                 gamma * ((1.0f - batch.next_arrived.row(i).array()) * target_q_.array()).matrix();
+    agent.critic.ZeroGradients();
+    stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, td_target_, loss_scratch_);
+    agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
+
+    agent.actor.ZeroGradients();
+    saved_actions_ = actor_input_.middleRows(obs_rows + i * m, m);
+    const ActorLossValue actor_loss = ActorLoss(
+        agent.actor, agent.critic, batch.observations.middleRows(i * observation_size_, observation_size_),
+        actor_input_, obs_rows + i * m, config_.regularizer, agent.prior,
+        static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), loss_scratch_);
+    stat.mean_action = agent.actor.output().rowwise().mean();
+    actor_input_.middleRows(obs_rows + i * m, m) = saved_actions_;
+    stat.actor_loss = actor_loss.total;
+    stat.regularizer_loss = actor_loss.penalty;
+    agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
+
+    nn::SoftUpdate(agent.actor, tau, agent.target_actor);
+    nn::SoftUpdate(agent.critic, tau, agent.target_critic);
+  }
+}
+
+}  // namespace imbue

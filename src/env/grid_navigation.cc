@@ -1,0 +1,158 @@
+#include "imbue/env/grid_navigation.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace imbue {
+
+int ObservationSize(ObservationMode mode) {
+  switch (mode) {
+    case ObservationMode::kDisplacement: return 2;
+    case ObservationMode::kHeading: return 2 + kNumHeadings;
+    case ObservationMode::kFull: return 2 + kNumHeadings + 2;
+  }
+  return 0;
+}
+
+const char* ObservationModeName(ObservationMode mode) {
+  switch (mode) {
+    case ObservationMode::kDisplacement: return "displacement";
+    case ObservationMode::kHeading: return "heading";
+    case ObservationMode::kFull: return "full";
+  }
+  return "?";
+}
+
+bool ParseObservationMode(const std::string& name, ObservationMode* mode) {
+  for (ObservationMode m : {ObservationMode::kDisplacement, ObservationMode::kHeading,
+                            ObservationMode::kFull}) {
+    if (name == ObservationModeName(m)) {
+      *mode = m;
+      return true;
+    }
+  }
+  return false;
+}
+
+Pose ApplyAction(const Pose& pose, int action, int width, int height) {
+  Pose next = pose;
+  next.heading = (pose.heading + kActionTurn[action] + kNumHeadings) % kNumHeadings;
+  const int x = pose.cell.x + kHeadingDx[next.heading];
+  const int y = pose.cell.y + kHeadingDy[next.heading];
+  if (x >= 0 && x < width && y >= 0 && y < height) next.cell = {x, y};
+  return next;
+}
+
+GridNavigation::GridNavigation(const EnvConfig& config)
+    : config_(config),
+      poses_(config.num_agents),
+      destinations_(config.num_agents),
+      arrived_(config.num_agents, 0),
+      observations_(ObservationSize(config.observation), config.num_agents),
+      rewards_(config.num_agents, 0.0f) {
+  if (config.num_agents < 1) throw std::invalid_argument("GridNavigation: num_agents < 1");
+  if (config.width * config.height < 2) throw std::invalid_argument("GridNavigation: grid < 2 cells");
+  Reset(0);
+}
+
+void GridNavigation::Reset(uint64_t seed) {
+  rng_.Seed(seed);
+  Reset();
+}
+
+void GridNavigation::Reset() {
+  const int cells = config_.width * config_.height;
+  const int start_index = config_.start.y * config_.width + config_.start.x;
+  for (int i = 0; i < config_.num_agents; ++i) {
+    poses_[i] = {config_.start, config_.start_heading};
+    // Uniform over every cell but the start: draw from cells-1 and skip the start.
+    int index = static_cast<int>(rng_.UniformInt(cells - 1));
+    if (index >= start_index) ++index;
+    destinations_[i] = {index % config_.width, index / config_.width};
+    arrived_[i] = 0;
+    rewards_[i] = 0.0f;
+  }
+  arrived_count_ = 0;
+  step_count_ = 0;
+  WriteObservations();
+}
+
+void GridNavigation::SetState(const std::vector<Pose>& poses, const std::vector<Cell>& destinations) {
+  poses_ = poses;
+  destinations_ = destinations;
+  arrived_count_ = 0;
+  for (int i = 0; i < config_.num_agents; ++i) {
+    arrived_[i] = poses_[i].cell == destinations_[i];
+    arrived_count_ += arrived_[i];
+  }
+  step_count_ = 0;
+  WriteObservations();
+}
+
+void GridNavigation::Step(const int* actions) {
+  for (int i = 0; i < config_.num_agents; ++i) {
+    if (arrived_[i]) {
+      rewards_[i] = 0.0f;
+      continue;
+    }
+    poses_[i] = ApplyAction(poses_[i], actions[i], config_.width, config_.height);
+    const float dx = static_cast<float>(destinations_[i].x - poses_[i].cell.x);
+    const float dy = static_cast<float>(destinations_[i].y - poses_[i].cell.y);
+    rewards_[i] = -std::sqrt(dx * dx + dy * dy);  // Distance after the move.
+    if (poses_[i].cell == destinations_[i]) {
+      arrived_[i] = 1;
+      ++arrived_count_;
+    }
+  }
+  ++step_count_;
+  WriteObservations();
+}
+
+void GridNavigation::WriteObservations() {
+  observations_.setZero();
+  for (int i = 0; i < config_.num_agents; ++i) {
+    auto column = observations_.col(i);
+    column(0) = static_cast<float>(destinations_[i].x - poses_[i].cell.x);
+    column(1) = static_cast<float>(destinations_[i].y - poses_[i].cell.y);
+    if (config_.observation != ObservationMode::kDisplacement) column(2 + poses_[i].heading) = 1.0f;
+    if (config_.observation == ObservationMode::kFull) {
+      column(6) = static_cast<float>(poses_[i].cell.x);
+      column(7) = static_cast<float>(poses_[i].cell.y);
+    }
+  }
+}
+
+std::string RenderAscii(const GridNavigation& env) {
+  static constexpr char kArrows[kNumHeadings] = {'^', '>', 'v', '<'};
+  const EnvConfig& config = env.config();
+  std::string out;
+  const std::string border = "+" + std::string(config.width * 4, '-') + "+\n";
+  out += border;
+  for (int y = config.height - 1; y >= 0; --y) {
+    out += '|';
+    for (int x = 0; x < config.width; ++x) {
+      std::string cell = "  . ";
+      for (int i = 0; i < env.num_agents(); ++i) {
+        if (env.destination(i) == Cell{x, y}) cell = fmt::format(" [{}]", i);
+      }
+      for (int i = 0; i < env.num_agents(); ++i) {
+        const Pose& pose = env.pose(i);
+        if (pose.cell == Cell{x, y}) {
+          const char mark = env.terminated()[i] ? '*' : kArrows[pose.heading];
+          cell = fmt::format(" {}{} ", mark, i);
+        }
+      }
+      out += cell;
+    }
+    out += fmt::format("| {}\n", y);
+  }
+  out += border;
+  out += " ";
+  for (int x = 0; x < config.width; ++x) out += fmt::format("  {} ", x);
+  out += fmt::format("   step {}\n", env.step_count());
+  return out;
+}
+
+}  // namespace imbue
