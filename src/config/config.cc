@@ -171,6 +171,7 @@ void ReadEnv(const toml::table& table, RunConfig& config) {
     }
   }
   reader.Choice("observation", &env.observation, ParseObservationMode, {"displacement", "heading", "full"});
+  reader.Choice("reward", &env.reward, ParseRewardKind, {"distance", "step"});
   reader.RejectUnknownKeys();
 }
 
@@ -424,7 +425,8 @@ std::string RunConfigToToml(const RunConfig& config) {
                           {"start", toml::array{env.start.x, env.start.y}},
                           {"start_heading", env.start_heading},
                           {"max_steps", env.max_steps},
-                          {"observation", ObservationModeName(env.observation)}}},
+                          {"observation", ObservationModeName(env.observation)},
+                          {"reward", RewardKindName(env.reward)}}},
       {"agents", std::move(agents)},
       {"algo", toml::table{{"gamma", algo.gamma},
                            {"tau", algo.tau},

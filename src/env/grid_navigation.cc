@@ -25,6 +25,15 @@ const char* ObservationModeName(ObservationMode mode) {
   return "?";
 }
 
+const char* RewardKindName(RewardKind kind) { return kind == RewardKind::kDistance ? "distance" : "step"; }
+
+bool ParseRewardKind(const std::string& name, RewardKind* kind) {
+  if (name == "distance") *kind = RewardKind::kDistance;
+  else if (name == "step") *kind = RewardKind::kStep;
+  else return false;
+  return true;
+}
+
 bool ParseObservationMode(const std::string& name, ObservationMode* mode) {
   for (ObservationMode m : {ObservationMode::kDisplacement, ObservationMode::kHeading,
                             ObservationMode::kFull}) {
@@ -100,8 +109,13 @@ void GridNavigation::Step(const int* actions) {
     poses_[i] = ApplyAction(poses_[i], actions[i], config_.width, config_.height);
     const float dx = static_cast<float>(destinations_[i].x - poses_[i].cell.x);
     const float dy = static_cast<float>(destinations_[i].y - poses_[i].cell.y);
-    rewards_[i] = -std::sqrt(dx * dx + dy * dy);  // Distance after the move.
-    if (poses_[i].cell == destinations_[i]) {
+    const bool arrives = poses_[i].cell == destinations_[i];
+    if (config_.reward == RewardKind::kDistance) {
+      rewards_[i] = -std::sqrt(dx * dx + dy * dy);  // Distance after the move.
+    } else {
+      rewards_[i] = arrives ? 0.0f : -1.0f;
+    }
+    if (arrives) {
       arrived_[i] = 1;
       ++arrived_count_;
     }

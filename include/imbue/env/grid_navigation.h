@@ -21,6 +21,16 @@ enum class ObservationMode {
   kFull,          // D - L, one-hot heading, L.
 };
 
+// What a step costs an agent that had not arrived before it.
+enum class RewardKind {
+  kDistance,  // -||D - L|| after the move: the paper's. Its return-optimal paths are
+              // not always the shortest ones (docs/results.md measures how often).
+  kStep,      // -1 per step, 0 on the arriving step: return-optimal means shortest.
+};
+
+const char* RewardKindName(RewardKind kind);
+bool ParseRewardKind(const std::string& name, RewardKind* kind);
+
 int ObservationSize(ObservationMode mode);
 const char* ObservationModeName(ObservationMode mode);
 bool ParseObservationMode(const std::string& name, ObservationMode* mode);
@@ -45,6 +55,7 @@ struct EnvConfig {
   int start_heading = 0;
   int max_steps = 50;  // T: truncation, not termination.
   ObservationMode observation = ObservationMode::kDisplacement;
+  RewardKind reward = RewardKind::kDistance;
 };
 
 // One agent's pose after the turn-and-move rule; walls block the move but keep the turn.

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The reproduction study of docs/results.md: both kinds of preset, every
+# observation mode, 3 seeds for one agent and 2 for two, 1000 evaluation
+# episodes each, then the ablations that justify each change in the tuned
+# presets. Runs land in runs/study/; finished runs are reused when re-run.
+# Arguments select parts: single, dual, ablations (default: all three).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -x build/imbue ] || scripts/build.sh
+study() { /usr/bin/python3 scripts/study.py --imbue build/imbue --runs runs/study --episodes 1000 "$@"; }
+parts=${*:-single dual ablations}
+for part in $parts; do
+  case "$part" in
+    single)
+      for preset in paper-exact-single paper-single; do
+        for mode in displacement heading full; do
+          study --seeds 1 2 3 --variant "$preset-$mode=configs/$preset.toml env.observation=$mode"
+        done
+      done ;;
+    dual)
+      for preset in paper-exact-dual paper-dual; do
+        for mode in displacement heading full; do
+          study --seeds 1 2 --variant "$preset-$mode=configs/$preset.toml env.observation=$mode"
+        done
+      done ;;
+    ablations)
+      # paper-single with one change undone at a time.
+      study --seeds 1 2 3 \
+        --variant "undo-reward=configs/paper-single.toml env.reward=distance" \
+        --variant "undo-regularizer=configs/paper-single.toml algo.regularizer=batch_mean_l2" \
+        --variant "undo-lr=configs/paper-single.toml algo.actor_lr=0.04 algo.critic_lr=0.06" \
+        --variant "undo-lr-actor=configs/paper-single.toml algo.actor_lr=0.04" \
+        --variant "per-state-l2=configs/paper-single.toml algo.regularizer=per_state_l2" \
+        --variant "lambda0=configs/paper-single.toml algo.lambda=0" ;;
+    *) echo "unknown part '$part' (single, dual, ablations)" >&2; exit 2 ;;
+  esac
+done
