@@ -1,0 +1,830 @@
+#!/usr/bin/python3
+"""Draws the paper's figures from one imbue run directory.
+
+    /usr/bin/python3 python/imbue_plot.py RUN_DIR [--out DIR]
+        [--episodes-file F] [--evaluation-file F]
+
+Reads RUN_DIR/metrics.csv (written by `imbue train`), RUN_DIR/trajectories.jsonl
+and RUN_DIR/evaluation.json (written by `imbue eval RUN_DIR --json
+--trajectories ...`), and RUN_DIR/summary.json when it is there, and writes to
+DIR (default RUN_DIR/figures), each as PNG and SVG:
+
+  trajectories   evaluated paths on the grid (the paper's Figures 1 and 2)
+  returns        training and testing return per iteration (Figure 3)
+  characterization  evaluated action frequencies beside each agent's prior
+
+Every panel's axes carry the SVG id "panel-<figure>-<k>" (k from 1), so that a
+test can count them. A missing or malformed input prints one message naming
+the file (and line) and exits with code 2.
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import textwrap
+
+import matplotlib
+
+matplotlib.use("Agg")  # Headless: the figures go to files, never to a window.
+import matplotlib.pyplot as plt  # noqa: E402  (must follow the backend choice)
+import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Circle, Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+EXIT_BAD_INPUT = 2
+EXIT_CANNOT_WRITE = 1
+
+ACTION_NAMES = ("left", "straight", "right")
+LEFT, STRAIGHT, RIGHT = 0, 1, 2
+# Heading index -> unit step (x, y); 0 north (+y), clockwise, as in the spec.
+HEADING_VECTORS = {0: (0, 1), 1: (1, 0), 2: (0, -1), 3: (-1, 0)}
+# Matplotlib triangle markers pointing along each heading.
+HEADING_MARKERS = {0: "^", 1: ">", 2: "v", 3: "<"}
+# No red among the agents' colours: red is reserved for destinations.
+AGENT_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
+DESTINATION_COLOUR = "red"
+# How far (in cells) agents' paths are pushed apart so that shared cells show both.
+AGENT_OFFSET = 0.16
+# How far (in cells) a move is drawn aside when the path also crosses its edge the other way.
+LANE_WIDTH = 0.08
+
+METRICS_BASE_COLUMNS = ("iteration", "env_steps", "train_return", "test_return", "rollout_seconds", "update_seconds")
+TRAJECTORY_EPISODE_KEYS = ("episode", "grid", "steps", "terminated", "agents")
+TRAJECTORY_AGENT_KEYS = ("prior", "start", "start_heading", "destination", "actions", "positions", "headings",
+                         "arrived", "return")
+EVALUATION_AGENT_KEYS = ("prior", "action_frequencies", "forbidden_actions", "success_rate", "optimal_fraction")
+
+
+class InputError(Exception):
+    """An input file is missing or does not have the documented format."""
+
+
+# ---------------------------------------------------------------------------
+# Validation helpers: each names where in the file the problem is.
+
+
+def is_number(value):
+    # bool is an int subclass in Python, but true/false is never a valid number here.
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def is_integer(value):
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def require_key(obj, key, where):
+    if not isinstance(obj, dict):
+        raise InputError(f"{where}: expected a JSON object")
+    if key not in obj:
+        raise InputError(f"{where}: missing key '{key}'")
+    return obj[key]
+
+
+def require_number(value, where):
+    if not is_number(value):
+        raise InputError(f"{where}: expected a number, found {json.dumps(value)}")
+    return float(value)
+
+
+def require_integer(value, where, low=None, high=None):
+    if not is_integer(value):
+        raise InputError(f"{where}: expected an integer, found {json.dumps(value)}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise InputError(f"{where}: expected an integer in [{low}, {high}], found {value}")
+    return value
+
+
+def require_list(value, where, length=None):
+    if not isinstance(value, list):
+        raise InputError(f"{where}: expected a list, found {json.dumps(value)}")
+    if length is not None and len(value) != length:
+        raise InputError(f"{where}: expected {length} entries, found {len(value)}")
+    return value
+
+
+def require_numbers(value, where, length):
+    return [require_number(v, f"{where}[{k}]") for k, v in enumerate(require_list(value, where, length))]
+
+
+def require_cell(value, where):
+    return tuple(require_integer(v, f"{where}[{k}]") for k, v in enumerate(require_list(value, where, 2)))
+
+
+def read_text(path, what):
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise InputError(f"{path}: missing ({what})") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: cannot read: {error}") from None
+
+
+# ---------------------------------------------------------------------------
+# metrics.csv
+
+
+def parse_optional_float(text, where):
+    """An empty field means "not measured" (test_return on most rows)."""
+    if text.strip() == "":
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{where}: expected a number or an empty field, found '{text}'") from None
+
+
+def check_metrics_header(header, path):
+    if header is None:
+        raise InputError(f"{path} line 1: empty file, expected the header '{','.join(METRICS_BASE_COLUMNS)},...'")
+    if tuple(header[:len(METRICS_BASE_COLUMNS)]) != METRICS_BASE_COLUMNS:
+        raise InputError(f"{path} line 1: bad header '{','.join(header)}': "
+                         f"expected it to start with '{','.join(METRICS_BASE_COLUMNS)}'")
+
+
+def load_metrics(path):
+    """Returns {"iteration", "train_return", "test_return"} as numpy arrays (NaN where not measured)."""
+    rows = csv.reader(read_text(path, "written by 'imbue train'").splitlines())
+    header = next(rows, None)
+    check_metrics_header(header, path)
+    iterations, train, test = [], [], []
+    for line_number, row in enumerate(rows, start=2):
+        if not row:
+            continue
+        if len(row) != len(header):
+            raise InputError(f"{path} line {line_number}: {len(row)} fields, the header has {len(header)}")
+        where = f"{path} line {line_number}"
+        try:
+            iterations.append(int(row[0]))
+        except ValueError:
+            raise InputError(f"{where}: iteration '{row[0]}' is not an integer") from None
+        train.append(parse_optional_float(row[2], f"{where}, train_return"))
+        test.append(parse_optional_float(row[3], f"{where}, test_return"))
+    return {"iteration": np.array(iterations, dtype=float), "train_return": np.array(train, dtype=float),
+            "test_return": np.array(test, dtype=float)}
+
+
+# ---------------------------------------------------------------------------
+# trajectories.jsonl
+
+
+def parse_trajectory_agent(obj, where):
+    for key in TRAJECTORY_AGENT_KEYS:
+        require_key(obj, key, where)
+    positions = require_list(obj["positions"], f"{where}.positions")
+    headings = require_list(obj["headings"], f"{where}.headings")
+    if len(headings) != len(positions):
+        raise InputError(f"{where}: {len(positions)} positions but {len(headings)} headings")
+    if not isinstance(obj["arrived"], bool):
+        raise InputError(f"{where}.arrived: expected true or false, found {json.dumps(obj['arrived'])}")
+    actions = [require_integer(a, f"{where}.actions[{k}]", 0, 2)
+               for k, a in enumerate(require_list(obj["actions"], f"{where}.actions"))]
+    if len(actions) > len(positions):
+        raise InputError(f"{where}: {len(actions)} actions but only {len(positions)} positions")
+    return {
+        "prior": require_numbers(obj["prior"], f"{where}.prior", 3),
+        "start": require_cell(obj["start"], f"{where}.start"),
+        "start_heading": require_integer(obj["start_heading"], f"{where}.start_heading", 0, 3),
+        "destination": require_cell(obj["destination"], f"{where}.destination"),
+        "actions": actions,
+        "positions": [require_cell(p, f"{where}.positions[{k}]") for k, p in enumerate(positions)],
+        "headings": [require_integer(h, f"{where}.headings[{k}]", 0, 3) for k, h in enumerate(headings)],
+        "arrived": obj["arrived"],
+    }
+
+
+def parse_episode(obj, where):
+    for key in TRAJECTORY_EPISODE_KEYS:
+        require_key(obj, key, where)
+    width, height = require_cell(obj["grid"], f"{where}: grid")
+    if width < 1 or height < 1:
+        raise InputError(f"{where}: grid [{width}, {height}] must be at least 1 x 1")
+    agents = require_list(obj["agents"], f"{where}: agents")
+    if not agents:
+        raise InputError(f"{where}: agents is empty")
+    return {
+        "episode": require_integer(obj["episode"], f"{where}: episode"),
+        "grid": (width, height),
+        "agents": [parse_trajectory_agent(a, f"{where}: agents[{i}]") for i, a in enumerate(agents)],
+    }
+
+
+def load_trajectories(path):
+    episodes = []
+    for line_number, line in enumerate(read_text(path, "written by 'imbue eval RUN_DIR --trajectories FILE'")
+                                       .splitlines(), start=1):
+        if not line.strip():
+            continue
+        where = f"{path} line {line_number}"
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise InputError(f"{where}: not JSON ({error.msg})") from None
+        episodes.append(parse_episode(obj, where))
+        if len(episodes[-1]["agents"]) != len(episodes[0]["agents"]):
+            raise InputError(f"{where}: {len(episodes[-1]['agents'])} agents, the first episode has "
+                             f"{len(episodes[0]['agents'])}")
+    if not episodes:
+        raise InputError(f"{path}: holds no episodes")
+    return episodes
+
+
+# ---------------------------------------------------------------------------
+# evaluation.json and summary.json
+
+
+def load_json_object(path, what):
+    try:
+        obj = json.loads(read_text(path, what))
+    except json.JSONDecodeError as error:
+        raise InputError(f"{path} line {error.lineno}: not JSON ({error.msg})") from None
+    if not isinstance(obj, dict):
+        raise InputError(f"{path}: expected a JSON object at the top level")
+    return obj
+
+
+def parse_evaluation_agent(obj, where):
+    for key in EVALUATION_AGENT_KEYS:
+        require_key(obj, key, where)
+    return {
+        "prior": require_numbers(obj["prior"], f"{where}.prior", 3),
+        "action_frequencies": require_numbers(obj["action_frequencies"], f"{where}.action_frequencies", 3),
+        "forbidden_actions": require_integer(obj["forbidden_actions"], f"{where}.forbidden_actions", 0),
+        "success_rate": require_number(obj["success_rate"], f"{where}.success_rate"),
+        "optimal_fraction": require_number(obj["optimal_fraction"], f"{where}.optimal_fraction"),
+    }
+
+
+def load_evaluation(path):
+    obj = load_json_object(path, "written by 'imbue eval RUN_DIR --json > evaluation.json'")
+    episodes = require_integer(require_key(obj, "episodes", path), f"{path}: episodes", 0)
+    agents = require_list(require_key(obj, "agents", path), f"{path}: agents")
+    if not agents:
+        raise InputError(f"{path}: agents is empty")
+    seed = obj.get("seed")
+    return {"episodes": episodes, "seed": seed if is_integer(seed) else None,
+            "agents": [parse_evaluation_agent(a, f"{path}: agents[{i}]") for i, a in enumerate(agents)]}
+
+
+def load_summary(path):
+    """summary.json only adds titles, so a run without one still plots."""
+    if not os.path.exists(path):
+        return {}
+    return load_json_object(path, "written by 'imbue train'")
+
+
+def check_same_agent_count(evaluation, episodes, evaluation_path, episodes_path):
+    # Files from two different runs would silently mislabel every panel.
+    if len(evaluation["agents"]) != len(episodes[0]["agents"]):
+        raise InputError(f"{evaluation_path}: describes {len(evaluation['agents'])} agent(s) but "
+                         f"{episodes_path} has {len(episodes[0]['agents'])}: are they from the same run?")
+
+
+# ---------------------------------------------------------------------------
+# Words for priors, paths and situations
+
+
+def format_probability(p):
+    """0.6 -> ".6", 0.0 -> "0", 1.0 -> "1": the paper's compact style."""
+    text = f"{p:.2f}".rstrip("0").rstrip(".")
+    return text[1:] if text.startswith("0.") else text
+
+
+def turn_preference(prior):
+    """"right" for a prior that forbids left turns only, "left" for its mirror, else None."""
+    if prior[LEFT] == 0 and prior[RIGHT] > 0:
+        return "right"
+    if prior[RIGHT] == 0 and prior[LEFT] > 0:
+        return "left"
+    return None
+
+
+def prior_label(prior):
+    values = "[" + ", ".join(format_probability(p) for p in prior) + "]"
+    preference = turn_preference(prior)
+    return f"{preference} turns: {values}" if preference else f"prior {values}"
+
+
+def destination_side(start, heading, destination):
+    """Where the destination lies relative to the line through the start along its heading."""
+    hx, hy = HEADING_VECTORS[heading]
+    dx, dy = destination[0] - start[0], destination[1] - start[1]
+    cross = hx * dy - hy * dx  # > 0: counter-clockwise of the heading, i.e. to its left (y up)
+    if cross > 0:
+        return "left"
+    if cross < 0:
+        return "right"
+    return "straight" if hx * dx + hy * dy > 0 else "behind"
+
+
+def agent_side(agent):
+    return destination_side(agent["start"], agent["start_heading"], agent["destination"])
+
+
+def count_turns(agent, action):
+    return sum(1 for a in agent["actions"] if a == action)
+
+
+def total_turns(agent):
+    return count_turns(agent, LEFT) + count_turns(agent, RIGHT)
+
+
+def describe_path(agent):
+    turns = f"turns {count_turns(agent, RIGHT)} right, {count_turns(agent, LEFT)} left"
+    if agent["arrived"]:
+        steps = len(agent["actions"])
+        return f"{turns}, arrived in {steps} step{'' if steps == 1 else 's'}"
+    return f"{turns}, did not arrive"
+
+
+def sentence_case(text):
+    # Unlike str.capitalize, leaves the rest of the text as it is.
+    return text[:1].upper() + text[1:]
+
+
+def agent_name(agent, index):
+    preference = turn_preference(agent["prior"])
+    return f"{preference}-turn agent" if preference else f"agent {index}"
+
+
+# ---------------------------------------------------------------------------
+# Panel selection: which evaluated episode shows which situation
+#
+# A situation is (caption, matches(episode), preference(episode)): an episode
+# fits when matches() holds, and among fitting episodes the largest
+# preference() wins.
+
+
+def all_arrived(episode):
+    return all(a["arrived"] for a in episode["agents"])
+
+
+def generic_preference(episode):
+    """For a fallback: a complete, eventful episode says the most."""
+    return (all_arrived(episode), sum(total_turns(a) for a in episode["agents"]))
+
+
+def single_agent_situations():
+    def side_is(side):
+        return lambda episode: agent_side(episode["agents"][0]) == side
+
+    def distance(agent):
+        return abs(agent["destination"][0] - agent["start"][0]) + abs(agent["destination"][1] - agent["start"][1])
+
+    def several_turns(episode):
+        agent = episode["agents"][0]
+        return (agent["arrived"], total_turns(agent), distance(agent))
+
+    def no_turn_far_ahead(episode):
+        agent = episode["agents"][0]
+        return (agent["arrived"], -total_turns(agent), distance(agent))
+
+    def a_turn(episode):
+        agent = episode["agents"][0]
+        return (agent["arrived"], total_turns(agent) > 0, distance(agent))
+
+    return [
+        ("Destination to the left of the start heading", side_is("left"), several_turns),
+        ("Destination straight ahead", side_is("straight"), no_turn_far_ahead),
+        ("Destination to the right of the start heading", side_is("right"), a_turn),
+    ]
+
+
+def turn_roles(agents):
+    """(index of the right-turn agent, index of the left-turn agent), from the priors.
+
+    Falls back to the paper's order (agent 0 right, agent 1 left) for whatever
+    role no prior claims, so selection works for any two priors.
+    """
+    preferences = [turn_preference(a["prior"]) for a in agents]
+    right = preferences.index("right") if "right" in preferences else 0
+    left = next((i for i, p in enumerate(preferences) if p == "left" and i != right), None)
+    if left is None:
+        left = 1 if right != 1 else 0
+    return right, left
+
+
+def dual_agent_situations(agents):
+    right, left = turn_roles(agents)
+
+    def sides_are(right_side, left_side):
+        return lambda e: agent_side(e["agents"][right]) == right_side and agent_side(e["agents"][left]) == left_side
+
+    def preferred_turns(episode):
+        return count_turns(episode["agents"][right], RIGHT) + count_turns(episode["agents"][left], LEFT)
+
+    def many_turns(episode):
+        return (all_arrived(episode), preferred_turns(episode), sum(total_turns(a) for a in episode["agents"]))
+
+    def direct_preferred_turns(episode):
+        both_turn = count_turns(episode["agents"][right], RIGHT) > 0 and count_turns(episode["agents"][left], LEFT) > 0
+        return (all_arrived(episode), both_turn, -sum(total_turns(a) for a in episode["agents"]))
+
+    def one_straight(episode):
+        return any(agent_side(a) == "straight" for a in episode["agents"])
+
+    def straight_without_turning(episode):
+        untouched = any(agent_side(a) == "straight" and a["arrived"] and total_turns(a) == 0 for a in episode["agents"])
+        return (all_arrived(episode), untouched)
+
+    return [
+        ("Both destinations on the left", sides_are("left", "left"), many_turns),
+        ("Both must turn their preferred way a lot: the right-turn agent's destination on the left, "
+         "the left-turn agent's on the right", sides_are("left", "right"), many_turns),
+        ("Both can make their preferred turn directly: the right-turn agent's destination on the right, "
+         "the left-turn agent's on the left", sides_are("right", "left"), direct_preferred_turns),
+        ("One destination straight ahead", one_straight, straight_without_turning),
+    ]
+
+
+def situations_for(agents):
+    return single_agent_situations() if len(agents) == 1 else dual_agent_situations(agents)
+
+
+# `used` holds id()s, not episode numbers: numbers need not be unique (files can be concatenated).
+
+
+def pick_episode(episodes, matches, preference, used):
+    """The best fitting episode, preferring one no other panel shows; None if none fits."""
+    fitting = [e for e in episodes if matches(e)]
+    unused = [e for e in fitting if id(e) not in used]
+    pool = unused or fitting
+    return max(pool, key=preference) if pool else None
+
+
+def pick_fallback(episodes, used):
+    unused = [e for e in episodes if id(e) not in used]
+    return max(unused or episodes, key=generic_preference)
+
+
+def select_panels(episodes):
+    """[(caption, episode, fits)], one per situation, in panel order."""
+    situations = situations_for(episodes[0]["agents"])
+    # The rarest situations choose first, so that a common one cannot take the
+    # only episode that a rare one had.
+    order = sorted(range(len(situations)), key=lambda k: sum(1 for e in episodes if situations[k][1](e)))
+    used, chosen = set(), {}
+    for k in order:
+        caption, matches, preference = situations[k]
+        episode = pick_episode(episodes, matches, preference, used)
+        fits = episode is not None
+        if not fits:
+            episode = pick_fallback(episodes, used)
+        used.add(id(episode))
+        chosen[k] = (caption, episode, fits)
+    return [chosen[k] for k in range(len(situations))]
+
+
+def panel_caption(letter, caption, episode, fits):
+    agents = episode["agents"]
+    if fits:
+        head = f"({letter}) {caption} (episode {episode['episode']})."
+    else:
+        head = (f"({letter}) No evaluated episode fits \"{caption.lower()}\"; "
+                f"showing episode {episode['episode']} instead.")
+    if len(agents) == 1:
+        facts = sentence_case(describe_path(agents[0])) + "."
+    else:
+        facts = " ".join(f"{sentence_case(agent_name(a, i))}: {describe_path(a)}." for i, a in enumerate(agents))
+    return head + " " + facts
+
+
+# ---------------------------------------------------------------------------
+# Drawing one trajectory panel
+
+
+def agent_offset(index, count):
+    """A small diagonal shift per agent, centred on the cell, so shared cells show every agent."""
+    shift = (index - (count - 1) / 2) * AGENT_OFFSET
+    return np.array([shift, -shift])
+
+
+def path_cells(agent):
+    """Start followed by the positions the agent moved through until it stopped acting.
+
+    After arrival the positions repeat the destination; those steps had no action.
+    """
+    return [agent["start"]] + agent["positions"][:len(agent["actions"])]
+
+
+def blocked_cells(agent):
+    """Cells where a step left the agent in place (it tried to leave the grid)."""
+    cells = path_cells(agent)
+    return [cells[t] for t in range(1, len(cells)) if cells[t] == cells[t - 1]]
+
+
+def draw_grid(ax, width, height):
+    for x in range(width + 1):
+        ax.plot([x - 0.5, x - 0.5], [-0.5, height - 0.5], color="0.8", lw=0.8, zorder=0)
+    for y in range(height + 1):
+        ax.plot([-0.5, width - 0.5], [y - 0.5, y - 0.5], color="0.8", lw=0.8, zorder=0)
+    ax.set_xlim(-0.6, width - 0.4)
+    ax.set_ylim(-0.6, height - 0.4)  # y grows north: row 0 at the bottom
+    ax.set_xticks(range(width))
+    ax.set_yticks(range(height))
+    ax.set_aspect("equal")
+    ax.tick_params(length=0, labelsize=8)
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+
+
+def distinct_moves(agent):
+    """{(tail cell, head cell): how often the path made that move}, in the order first made.
+
+    Blocked steps, which do not move, are left out (they are marked separately).
+    A policy that circles repeats the same few moves many times; drawing each
+    move once with its count keeps such a path readable.
+    """
+    cells = path_cells(agent)
+    moves = {}
+    for tail, head in zip(cells, cells[1:]):
+        if tail != head:
+            moves[(tail, head)] = moves.get((tail, head), 0) + 1
+    return moves
+
+
+def lane_shift(tail, head, moves):
+    """Sideways shift of a move whose edge the path also crosses the other way.
+
+    Both directions keep to the right of their travel, like traffic, so that
+    there and back show as two arrows; a one-way edge stays on the centre line.
+    """
+    if (head, tail) not in moves:
+        return np.zeros(2)
+    dx, dy = head[0] - tail[0], head[1] - tail[1]
+    return np.array([dy, -dx], dtype=float) * LANE_WIDTH
+
+
+def draw_path_arrows(ax, agent, offset, colour):
+    moves = distinct_moves(agent)
+    for (tail, head), times in moves.items():
+        shift = offset + lane_shift(tail, head, moves)
+        tail_xy, head_xy = np.array(tail, dtype=float) + shift, np.array(head, dtype=float) + shift
+        ax.annotate("", xy=head_xy, xytext=tail_xy, zorder=3,
+                    arrowprops=dict(arrowstyle="-|>", color=colour, lw=2.0, mutation_scale=14, shrinkA=3, shrinkB=3))
+        if times > 1:
+            middle = (tail_xy + head_xy) / 2
+            ax.text(middle[0], middle[1], f"×{times}", color=colour, fontsize=7, ha="center", va="center", zorder=5,
+                    bbox=dict(boxstyle="round,pad=0.1", facecolor="white", edgecolor="none", alpha=0.8))
+
+
+def draw_start(ax, agent, offset, colour):
+    x, y = np.array(agent["start"], dtype=float) + offset
+    ax.plot(x, y, marker=HEADING_MARKERS[agent["start_heading"]], markersize=13, color=colour,
+            markeredgecolor="black", markeredgewidth=1.0, linestyle="none", zorder=4)
+
+
+def draw_blocked_steps(ax, agent, offset, colour):
+    for cell in blocked_cells(agent):
+        x, y = np.array(cell, dtype=float) + offset
+        ax.plot(x, y, marker="x", markersize=8, markeredgewidth=2, color=colour, linestyle="none", zorder=4)
+
+
+def draw_destination(ax, agent, offset, colour, show_owner):
+    ax.add_patch(Circle(agent["destination"], 0.36, fill=False, edgecolor=DESTINATION_COLOUR, lw=2.5, zorder=2))
+    if show_owner:
+        # With several agents, a dot in the agent's colour says whose destination the red circle is.
+        x, y = np.array(agent["destination"], dtype=float) + offset
+        ax.plot(x, y, marker="o", markersize=5, color=colour, linestyle="none", zorder=2)
+
+
+def draw_episode(ax, episode):
+    width, height = episode["grid"]
+    draw_grid(ax, width, height)
+    count = len(episode["agents"])
+    for index, agent in enumerate(episode["agents"]):
+        colour = AGENT_COLOURS[index % len(AGENT_COLOURS)]
+        offset = agent_offset(index, count)
+        draw_destination(ax, agent, offset, colour, show_owner=count > 1)
+        draw_path_arrows(ax, agent, offset, colour)
+        draw_blocked_steps(ax, agent, offset, colour)
+        draw_start(ax, agent, offset, colour)
+
+
+def trajectory_legend_handles(agents, any_blocked):
+    handles = [Line2D([], [], color=AGENT_COLOURS[i % len(AGENT_COLOURS)], lw=2.5, label=prior_label(a["prior"]))
+               for i, a in enumerate(agents)]
+    handles.append(Line2D([], [], marker="^", markersize=11, color="0.6", markeredgecolor="black", linestyle="none",
+                          label="start, pointing along its heading"))
+    handles.append(Line2D([], [], marker="o", markersize=13, markerfacecolor="none", markeredgecolor=DESTINATION_COLOUR,
+                          markeredgewidth=2.5, linestyle="none",
+                          label="destination (the dot's colour: whose)" if len(agents) > 1 else "destination"))
+    if any_blocked:
+        handles.append(Line2D([], [], marker="x", markersize=8, markeredgewidth=2, color="0.4", linestyle="none",
+                              label="blocked step (edge of the grid)"))
+    return handles
+
+
+# ---------------------------------------------------------------------------
+# The three figures
+
+
+def wrap_to_figure(text, fig, fontsize):
+    """Line breaks so that a figure-wide title fits the figure instead of running off its edges."""
+    average_character_width = 0.55 * fontsize / 72  # inches, for the default sans-serif font
+    return textwrap.fill(text, max(20, int(fig.get_figwidth() / average_character_width)))
+
+
+def figure_title(summary, fallback):
+    """E.g. "paper-exact-single, seed 1, displacement observation, 3000 iterations"."""
+    parts = [str(summary["name"])] if "name" in summary else [fallback]
+    if is_integer(summary.get("seed")):
+        parts.append(f"seed {summary['seed']}")
+    if isinstance(summary.get("observation"), str):
+        parts.append(f"{summary['observation']} observation")
+    if is_integer(summary.get("iterations")):
+        parts.append(f"{summary['iterations']} iterations")
+    return ", ".join(parts)
+
+
+def panel_columns(panel_count):
+    """Three single-agent panels side by side, as in the paper's Figure 1; otherwise two by two (Figure 2)."""
+    return 3 if panel_count == 3 else 2
+
+
+def panel_grid(fig, panel_count):
+    """Panel axes in rows, and a last row for the legend."""
+    columns = panel_columns(panel_count)
+    rows = math.ceil(panel_count / columns)
+    grid = fig.add_gridspec(rows + 1, columns, height_ratios=[1] * rows + [0.12])
+    panels = [fig.add_subplot(grid[k // columns, k % columns]) for k in range(panel_count)]
+    legend_axes = fig.add_subplot(grid[rows, :])
+    legend_axes.axis("off")
+    return panels, legend_axes
+
+
+def trajectories_figure(episodes, summary, run_name):
+    panels = select_panels(episodes)
+    columns = panel_columns(len(panels))
+    rows = math.ceil(len(panels) / columns)
+    # Constrained layout makes room for captions of any length between the rows.
+    fig = plt.figure(figsize=(4.8 * columns, 5.6 * rows + 1.0), layout="constrained")
+    axes, legend_axes = panel_grid(fig, len(panels))
+    wrap_width = 48 if columns == 3 else 60
+    for k, (ax, (caption, episode, fits)) in enumerate(zip(axes, panels)):
+        draw_episode(ax, episode)
+        ax.set_title(textwrap.fill(panel_caption("abcdefgh"[k], caption, episode, fits), wrap_width), fontsize=9)
+        ax.set_gid(f"panel-trajectories-{k + 1}")
+    any_blocked = any(blocked_cells(a) for _, e, _ in panels for a in e["agents"])
+    handles = trajectory_legend_handles(episodes[0]["agents"], any_blocked)
+    # In a row of its own below the panels, never over a path.
+    legend_axes.legend(handles=handles, loc="center", ncol=min(len(handles), 3), fontsize=9, frameon=False)
+    fig.suptitle(wrap_to_figure(f"Evaluated trajectories: {figure_title(summary, run_name)}", fig, 11), fontsize=11)
+    return fig
+
+
+def moving_average(values, window):
+    """Centred mean over up to `window` neighbours; shrinks at the ends instead of lagging."""
+    half = window // 2
+    sums = np.concatenate([[0.0], np.cumsum(values)])
+    lows = np.clip(np.arange(len(values)) - half, 0, len(values))
+    highs = np.clip(np.arange(len(values)) + half + 1, 0, len(values))
+    return (sums[highs] - sums[lows]) / (highs - lows)
+
+
+def smoothing_window(count):
+    """About a twentieth of the points, odd, at least 3: smooth enough to show the trend, short
+    enough to keep its shape."""
+    return max(3, min(101, count // 20) | 1)
+
+
+def plot_return_series(ax, iterations, values, colour, name):
+    measured = ~np.isnan(values)
+    x, y = iterations[measured], values[measured]
+    if len(x) == 0:
+        return False
+    # Faint, so the trend line reads first; sparse series (testing) get larger dots to stay visible.
+    dense = len(x) > 500
+    ax.plot(x, y, linestyle="none", marker="o", markersize=2 if dense else 4, alpha=0.2 if dense else 0.35,
+            color=colour, label=f"{name} (raw)")
+    window = smoothing_window(len(x))
+    ax.plot(x, moving_average(y, window), color=colour, lw=2, label=f"{name} (moving average, {window} points)")
+    return True
+
+
+def returns_figure(metrics, summary, run_name):
+    fig, ax = plt.subplots(figsize=(10, 5))
+    drew_train = plot_return_series(ax, metrics["iteration"], metrics["train_return"], "tab:blue", "training")
+    drew_test = plot_return_series(ax, metrics["iteration"], metrics["test_return"], "tab:orange", "testing")
+    if drew_train or drew_test:
+        ax.legend(loc="best", fontsize=9)
+    else:
+        ax.text(0.5, 0.5, "no returns recorded in metrics.csv", transform=ax.transAxes, ha="center", va="center")
+    ax.set_xlabel("iteration")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylabel("return per episode")
+    ax.grid(alpha=0.3)
+    ax.set_title(wrap_to_figure(f"Training and testing returns: {figure_title(summary, run_name)}", fig, 11),
+                 fontsize=11)
+    ax.set_gid("panel-returns-1")
+    fig.tight_layout()
+    return fig
+
+
+def label_bars(ax, bars):
+    for bar in bars:
+        ax.text(bar.get_x() + bar.get_width() / 2, bar.get_height() + 0.02, f"{bar.get_height():.2f}",
+                ha="center", va="bottom", fontsize=8)
+
+
+def characterization_title(index, agent):
+    return (f"agent {index}, {prior_label(agent['prior'])}\n"
+            f"forbidden actions: {agent['forbidden_actions']}, success {agent['success_rate']:.0%}, "
+            f"optimal {agent['optimal_fraction']:.0%}")
+
+
+def draw_characterization(ax, index, agent):
+    positions = np.arange(len(ACTION_NAMES))
+    width = 0.38
+    colour = AGENT_COLOURS[index % len(AGENT_COLOURS)]
+    label_bars(ax, ax.bar(positions - width / 2, agent["prior"], width, color="0.75", hatch="//", edgecolor="0.4",
+                          label="prior"))
+    label_bars(ax, ax.bar(positions + width / 2, agent["action_frequencies"], width, color=colour, label="evaluated"))
+    ax.set_xticks(positions)
+    # A prior of 0 is the promise the characterization tests: name it at the axis.
+    ax.set_xticklabels([f"{name}\n(forbidden)" if p == 0 else name for name, p in zip(ACTION_NAMES, agent["prior"])])
+    ax.set_ylim(0, 1.15)
+    ax.set_ylabel("action frequency")
+    ax.set_title(characterization_title(index, agent), fontsize=10)
+    ax.legend(handles=[Patch(facecolor="0.75", hatch="//", edgecolor="0.4", label="prior"),
+                       Patch(facecolor=colour, label="evaluated")], loc="upper right", fontsize=8)
+
+
+def characterization_figure(evaluation, summary, run_name):
+    agents = evaluation["agents"]
+    fig, axes = plt.subplots(1, len(agents), figsize=(5.2 * len(agents), 4.6), squeeze=False)
+    for index, (ax, agent) in enumerate(zip(axes.flat, agents)):
+        draw_characterization(ax, index, agent)
+        ax.set_gid(f"panel-characterization-{index + 1}")
+    seed = f", seed {evaluation['seed']}" if evaluation["seed"] is not None else ""
+    title = (f"Evaluated behaviour vs prior ({evaluation['episodes']} episodes{seed}): "
+             f"{figure_title(summary, run_name)}")
+    fig.suptitle(wrap_to_figure(title, fig, 10), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------------------
+# Command line
+
+
+def save_figure(fig, out_dir, name):
+    for extension in ("png", "svg"):
+        # No date in the SVG: the same inputs give the same bytes.
+        metadata = {"Date": None} if extension == "svg" else None
+        fig.savefig(os.path.join(out_dir, f"{name}.{extension}"), dpi=150, metadata=metadata)
+    plt.close(fig)
+
+
+def parse_arguments(argv):
+    parser = argparse.ArgumentParser(
+        prog="imbue_plot.py",
+        description="Draw the trajectories, returns and characterization figures of an imbue run directory.")
+    parser.add_argument("run_dir", help="a run directory written by 'imbue train' and evaluated by 'imbue eval'")
+    parser.add_argument("--out", help="where the figures go (default: RUN_DIR/figures)")
+    parser.add_argument("--episodes-file", help="evaluated episodes, JSON lines (default: RUN_DIR/trajectories.jsonl)")
+    parser.add_argument("--evaluation-file", help="the characterization JSON (default: RUN_DIR/evaluation.json)")
+    return parser.parse_args(argv)
+
+
+def load_run(args):
+    episodes_path = args.episodes_file or os.path.join(args.run_dir, "trajectories.jsonl")
+    evaluation_path = args.evaluation_file or os.path.join(args.run_dir, "evaluation.json")
+    if not os.path.isdir(args.run_dir):
+        raise InputError(f"{args.run_dir}: not a run directory (it does not exist or is not a directory)")
+    metrics = load_metrics(os.path.join(args.run_dir, "metrics.csv"))
+    episodes = load_trajectories(episodes_path)
+    evaluation = load_evaluation(evaluation_path)
+    check_same_agent_count(evaluation, episodes, evaluation_path, episodes_path)
+    summary = load_summary(os.path.join(args.run_dir, "summary.json"))
+    return metrics, episodes, evaluation, summary
+
+
+def main(argv=None):
+    args = parse_arguments(sys.argv[1:] if argv is None else argv)
+    plt.rcParams["svg.hashsalt"] = "imbue"  # stable SVG ids from run to run
+    try:
+        metrics, episodes, evaluation, summary = load_run(args)
+    except InputError as error:
+        print(f"imbue_plot: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out_dir = args.out or os.path.join(args.run_dir, "figures")
+    run_name = os.path.basename(os.path.normpath(args.run_dir))
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        save_figure(trajectories_figure(episodes, summary, run_name), out_dir, "trajectories")
+        save_figure(returns_figure(metrics, summary, run_name), out_dir, "returns")
+        save_figure(characterization_figure(evaluation, summary, run_name), out_dir, "characterization")
+    except OSError as error:
+        print(f"imbue_plot: error: cannot write the figures to {out_dir}: {error}", file=sys.stderr)
+        return EXIT_CANNOT_WRITE
+    print(f"figures in {out_dir}: trajectories, returns, characterization (.png, .svg)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

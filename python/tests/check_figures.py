@@ -1,0 +1,97 @@
+#!/usr/bin/python3
+"""Checks the figures that imbue_plot.py wrote: valid PNGs and SVGs with the right panels.
+
+    /usr/bin/python3 python/tests/check_figures.py FIGURES_DIR --agents N
+
+Prints one line per problem and exits 1 if there is any, 0 otherwise. The unit
+tests (test_plot.py) import the same functions, so that the synthetic and the
+real-run checks cannot drift apart.
+"""
+
+import argparse
+import os
+import re
+import struct
+import sys
+import xml.etree.ElementTree as ElementTree
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# Anything smaller would not be a readable figure at the dpi the script uses.
+MIN_PNG_SIDE = 200
+FIGURES = ("trajectories", "returns", "characterization")
+
+
+def expected_panel_counts(agents):
+    """Panels per figure: the paper's 3 single-agent or 4 dual-agent trajectory panels."""
+    return {"trajectories": 3 if agents == 1 else 4, "returns": 1, "characterization": agents}
+
+
+def png_size(path):
+    """(width, height) from the IHDR chunk; raises ValueError if the file is not a PNG."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    if len(head) < 24 or head[:8] != PNG_SIGNATURE:
+        raise ValueError(f"{path}: no PNG signature")
+    # The first chunk must be IHDR: length (4 bytes), type (4), then width and height.
+    if head[12:16] != b"IHDR":
+        raise ValueError(f"{path}: first chunk is not IHDR")
+    return struct.unpack(">II", head[16:24])
+
+
+def svg_panel_ids(path, figure):
+    """The ids "panel-<figure>-<k>" of the SVG's groups; raises ValueError if it is not SVG."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as error:
+        raise ValueError(f"{path}: not XML: {error}") from None
+    if not root.tag.endswith("svg"):
+        raise ValueError(f"{path}: root element is <{root.tag}>, not <svg>")
+    pattern = re.compile(rf"panel-{re.escape(figure)}-\d+$")
+    return [e.get("id") for e in root.iter() if e.tag.endswith("g") and pattern.match(e.get("id") or "")]
+
+
+def png_problems(path):
+    try:
+        width, height = png_size(path)
+    except (OSError, ValueError) as error:
+        return [str(error)]
+    if width <= MIN_PNG_SIDE or height <= MIN_PNG_SIDE:
+        return [f"{path}: {width} x {height} px, expected more than {MIN_PNG_SIDE} on each side"]
+    return []
+
+
+def svg_problems(path, figure, expected):
+    try:
+        ids = svg_panel_ids(path, figure)
+    except (OSError, ValueError) as error:
+        return [str(error)]
+    if len(ids) != expected:
+        return [f"{path}: {len(ids)} panel-{figure}-* groups, expected {expected}"]
+    if len(set(ids)) != len(ids):
+        return [f"{path}: repeated panel ids {ids}"]
+    return []
+
+
+def figure_problems(figures_dir, agents):
+    problems = []
+    for figure, panels in expected_panel_counts(agents).items():
+        problems += png_problems(os.path.join(figures_dir, f"{figure}.png"))
+        problems += svg_problems(os.path.join(figures_dir, f"{figure}.svg"), figure, panels)
+    return problems
+
+
+def main():
+    parser = argparse.ArgumentParser(description="Check the figures written by imbue_plot.py.")
+    parser.add_argument("figures_dir")
+    parser.add_argument("--agents", type=int, required=True, help="how many agents the run has")
+    args = parser.parse_args()
+    problems = figure_problems(args.figures_dir, args.agents)
+    for problem in problems:
+        print(problem, file=sys.stderr)
+    if not problems:
+        print(f"{args.figures_dir}: {', '.join(FIGURES)} valid (PNG and SVG) for {args.agents} agent(s)")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,417 @@
+"""Tests of python/imbue_plot.py on small run directories written here by hand.
+
+Run with: /usr/bin/python3 -m unittest discover -s python/tests -v
+
+The trajectories are made by stepping the grid's rule (spec: turn, then move
+one cell; a move off the grid is blocked) over hand-chosen actions, so that
+every file looks like one that `imbue eval` writes.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
+SCRIPT = os.path.join(os.path.dirname(TESTS_DIR), "imbue_plot.py")
+sys.path.insert(0, os.path.dirname(TESTS_DIR))  # for `import imbue_plot`
+
+import check_figures  # noqa: E402
+import imbue_plot  # noqa: E402
+
+RIGHT_TURNS = [0.0, 0.6, 0.4]
+LEFT_TURNS = [0.4, 0.6, 0.0]
+GRID = (6, 6)
+START = (3, 0)
+NORTH = 0
+MAX_STEPS = 50
+L, S, R = 0, 1, 2
+HEADING_STEPS = {0: (0, 1), 1: (1, 0), 2: (0, -1), 3: (-1, 0)}
+
+# ---------------------------------------------------------------------------
+# Building run directories
+
+
+def step(cell, heading, action):
+    heading = (heading + (-1, 0, 1)[action]) % 4
+    dx, dy = HEADING_STEPS[heading]
+    x, y = cell[0] + dx, cell[1] + dy
+    if 0 <= x < GRID[0] and 0 <= y < GRID[1]:
+        cell = (x, y)
+    return cell, heading
+
+
+def walk(actions, destination):
+    """The agent's record for one episode: it acts until it arrives or the actions run out."""
+    cell, heading = START, NORTH
+    taken, positions, headings = [], [], []
+    for action in actions:
+        cell, heading = step(cell, heading, action)
+        taken.append(action)
+        positions.append(list(cell))
+        headings.append(heading)
+        if cell == destination:
+            break
+    arrived = cell == destination
+    return {"start": list(START), "start_heading": NORTH, "destination": list(destination), "actions": taken,
+            "positions": positions, "headings": headings, "arrived": arrived, "return": -float(len(taken))}
+
+
+def episode(number, agents):
+    """agents: [(prior, actions, destination)]; agents that stopped early stay put to the end."""
+    records = [dict(walk(actions, destination), prior=prior) for prior, actions, destination in agents]
+    steps = MAX_STEPS if not all(r["arrived"] for r in records) else max(len(r["actions"]) for r in records)
+    for record in records:
+        while len(record["positions"]) < steps:
+            record["positions"].append(record["positions"][-1])
+            record["headings"].append(record["headings"][-1])
+    return {"episode": number, "grid": list(GRID), "steps": steps,
+            "terminated": all(r["arrived"] for r in records), "agents": records}
+
+
+SINGLE_EPISODES = [
+    # Destination to the left, reached by three right turns around the block.
+    episode(0, [(RIGHT_TURNS, [S, S, S, R, R, R, S, S], (1, 2))]),
+    episode(1, [(RIGHT_TURNS, [S, S, S, S], (3, 4))]),  # straight ahead
+    episode(2, [(RIGHT_TURNS, [R, S], (5, 0))]),  # to the right
+    episode(3, [(RIGHT_TURNS, [S] * MAX_STEPS, (0, 0))]),  # stuck at the north edge, never arrives
+    episode(4, [(RIGHT_TURNS, [S, R, S], (5, 1))]),
+]
+
+DUAL_EPISODES = [
+    # (a) both on the left
+    episode(0, [(RIGHT_TURNS, [S, S, S, R, R, R, S, S], (1, 2)), (LEFT_TURNS, [L, S], (1, 0))]),
+    # (b) right-turn agent's destination on the left, left-turn agent's on the right
+    episode(1, [(RIGHT_TURNS, [S, R, R, R, S, S], (1, 0)), (LEFT_TURNS, [S, L, L, L, S, S], (5, 0))]),
+    # (c) each can turn its preferred way at once
+    episode(2, [(RIGHT_TURNS, [S, R, S], (5, 1)), (LEFT_TURNS, [S, L, S], (1, 1))]),
+    # (d) the right-turn agent's destination straight ahead: both agents end in the same cell
+    episode(3, [(RIGHT_TURNS, [S, S, S], (3, 3)), (LEFT_TURNS, [S, S, S], (3, 3))]),
+]
+
+
+def metrics_csv(agents, iterations=60):
+    header = list(imbue_plot.METRICS_BASE_COLUMNS)
+    for i in range(agents):
+        header += [f"agent{i}_{name}" for name in ("critic_loss", "actor_loss", "regularizer_loss", "mean_left",
+                                                  "mean_straight", "mean_right")]
+    lines = [",".join(header)]
+    for it in range(1, iterations + 1):
+        # train_return empty now and then (no episode ended), test_return every 10 iterations, as the trainer writes.
+        train = "" if it % 7 == 0 else f"{-200 + 2.5 * it + (it % 5) * 4:.3f}"
+        test = f"{-180 + 2.0 * it:.3f}" if it % 10 == 0 else ""
+        row = [str(it), str(256 * it), train, test, "0.001", "0.002"]
+        row += ["1.5", "-3.2", "0.01", "0.05", "0.6", "0.35"] * agents
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def evaluation_json(episodes):
+    agents = []
+    count = len(episodes)
+    for i, prior in enumerate(a["prior"] for a in episodes[0]["agents"]):
+        counts = [0, 0, 0]
+        for e in episodes:
+            for action in e["agents"][i]["actions"]:
+                counts[action] += 1
+        total = sum(counts)
+        arrivals = sum(1 for e in episodes if e["agents"][i]["arrived"])
+        forbidden = sum(c for c, p in zip(counts, prior) if p == 0)
+        agents.append({"agent": i, "prior": prior, "action_counts": counts,
+                       "action_frequencies": [c / total for c in counts], "forbidden_actions": forbidden,
+                       "episodes": count, "arrivals": arrivals, "success_rate": arrivals / count, "mean_steps": 4.0,
+                       "optimal_episodes": arrivals, "optimal_fraction": arrivals / count,
+                       "mean_optimality_ratio": 1.0, "unreachable_episodes": 0})
+    all_arrived = sum(1 for e in episodes if e["terminated"])
+    return {"episodes": count, "seed": 12345, "all_arrived_episodes": all_arrived, "mean_return": -5.0,
+            "agents": agents}
+
+
+def write_run(run_dir, episodes, with_summary=True):
+    agents = len(episodes[0]["agents"])
+    os.makedirs(run_dir, exist_ok=True)
+    files = {
+        "metrics.csv": metrics_csv(agents),
+        "trajectories.jsonl": "".join(json.dumps(e) + "\n" for e in episodes),
+        "evaluation.json": json.dumps(evaluation_json(episodes), indent=2),
+    }
+    if with_summary:
+        files["summary.json"] = json.dumps({"name": f"test-{agents}", "seed": 1, "agents": agents,
+                                            "observation": "heading", "iterations": 60})
+    for name, text in files.items():
+        with open(os.path.join(run_dir, name), "w") as f:
+            f.write(text)
+    return run_dir
+
+
+def run_plot(*args):
+    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True, timeout=300)
+
+
+class TempDirTestCase(unittest.TestCase):
+    def setUp(self):
+        self._temp = tempfile.TemporaryDirectory(prefix="imbue-plot-test-")
+        self.temp = self._temp.name
+
+    def tearDown(self):
+        self._temp.cleanup()
+
+    def assertPlotSucceeds(self, *args):
+        result = run_plot(*args)
+        self.assertEqual(result.returncode, 0, f"stderr:\n{result.stderr}")
+        return result
+
+
+# ---------------------------------------------------------------------------
+# Whole runs
+
+
+class FiguresFromRunDirectoryTest(TempDirTestCase):
+    def assertValidFigures(self, figures_dir, agents):
+        self.assertEqual(check_figures.figure_problems(figures_dir, agents), [])
+
+    def test_single_agent_run_gives_three_trajectory_panels(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES)
+        self.assertPlotSucceeds(run_dir)
+        self.assertValidFigures(os.path.join(run_dir, "figures"), agents=1)
+
+    def test_dual_agent_run_gives_four_trajectory_panels(self):
+        run_dir = write_run(os.path.join(self.temp, "dual"), DUAL_EPISODES)
+        self.assertPlotSucceeds(run_dir)
+        self.assertValidFigures(os.path.join(run_dir, "figures"), agents=2)
+
+    def test_png_is_large_enough_to_read(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES)
+        self.assertPlotSucceeds(run_dir)
+        width, height = check_figures.png_size(os.path.join(run_dir, "figures", "trajectories.png"))
+        self.assertGreater(width, 1000)  # three panels side by side
+        self.assertGreater(height, 200)
+
+    def test_out_directory_is_created(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES)
+        out = os.path.join(self.temp, "elsewhere", "figs")
+        self.assertPlotSucceeds(run_dir, "--out", out)
+        self.assertValidFigures(out, agents=1)
+        self.assertFalse(os.path.exists(os.path.join(run_dir, "figures")))
+
+    def test_episodes_and_evaluation_files_can_be_named(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES)
+        episodes_file = os.path.join(self.temp, "other.jsonl")
+        evaluation_file = os.path.join(self.temp, "other.json")
+        os.rename(os.path.join(run_dir, "trajectories.jsonl"), episodes_file)
+        os.rename(os.path.join(run_dir, "evaluation.json"), evaluation_file)
+        self.assertPlotSucceeds(run_dir, "--episodes-file", episodes_file, "--evaluation-file", evaluation_file)
+        self.assertValidFigures(os.path.join(run_dir, "figures"), agents=1)
+
+    def test_summary_is_optional(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES, with_summary=False)
+        self.assertPlotSucceeds(run_dir)
+        self.assertValidFigures(os.path.join(run_dir, "figures"), agents=1)
+
+    def test_one_episode_fills_every_panel(self):
+        # No episode fits most situations: the script must fall back, not crash.
+        run_dir = write_run(os.path.join(self.temp, "dual"), DUAL_EPISODES[:1])
+        self.assertPlotSucceeds(run_dir)
+        self.assertValidFigures(os.path.join(run_dir, "figures"), agents=2)
+
+    def test_svg_is_reproducible(self):
+        run_dir = write_run(os.path.join(self.temp, "single"), SINGLE_EPISODES)
+        svg = os.path.join(run_dir, "figures", "returns.svg")
+        self.assertPlotSucceeds(run_dir)
+        with open(svg) as f:
+            first = f.read()
+        self.assertPlotSucceeds(run_dir)
+        with open(svg) as f:
+            self.assertEqual(f.read(), first)
+
+
+# ---------------------------------------------------------------------------
+# Bad inputs: exit 2, one message naming the file, no traceback
+
+
+class MalformedInputTest(TempDirTestCase):
+    def setUp(self):
+        super().setUp()
+        self.run_dir = write_run(os.path.join(self.temp, "run"), SINGLE_EPISODES)
+
+    def replace_file(self, name, text):
+        with open(os.path.join(self.run_dir, name), "w") as f:
+            f.write(text)
+
+    def replace_line(self, name, line_index, text):
+        path = os.path.join(self.run_dir, name)
+        with open(path) as f:
+            lines = f.read().splitlines()
+        lines[line_index] = text
+        self.replace_file(name, "\n".join(lines) + "\n")
+
+    def assertBadInput(self, file_name, *fragments):
+        result = run_plot(self.run_dir)
+        self.assertEqual(result.returncode, 2, f"stdout:\n{result.stdout}\nstderr:\n{result.stderr}")
+        self.assertIn(file_name, result.stderr)
+        for fragment in fragments:
+            self.assertIn(fragment, result.stderr)
+        self.assertNotIn("Traceback", result.stderr)
+        self.assertEqual(len(result.stderr.strip().splitlines()), 1, result.stderr)
+
+    def test_missing_run_directory(self):
+        result = run_plot(os.path.join(self.temp, "no-such-run"))
+        self.assertEqual(result.returncode, 2)
+        self.assertIn("no-such-run", result.stderr)
+        self.assertNotIn("Traceback", result.stderr)
+
+    def test_missing_metrics(self):
+        os.remove(os.path.join(self.run_dir, "metrics.csv"))
+        self.assertBadInput("metrics.csv", "missing")
+
+    def test_bad_metrics_header(self):
+        self.replace_line("metrics.csv", 0, "iter,steps,return")
+        self.assertBadInput("metrics.csv", "line 1", "header")
+
+    def test_empty_metrics(self):
+        self.replace_file("metrics.csv", "")
+        self.assertBadInput("metrics.csv", "line 1")
+
+    def test_metrics_row_with_text_for_a_number(self):
+        self.replace_line("metrics.csv", 5, "5,1280,lots,,0.1,0.1" + ",1" * 6)
+        self.assertBadInput("metrics.csv", "line 6", "train_return")
+
+    def test_metrics_row_with_missing_fields(self):
+        self.replace_line("metrics.csv", 3, "3,768,-10")
+        self.assertBadInput("metrics.csv", "line 4")
+
+    def test_missing_trajectories(self):
+        os.remove(os.path.join(self.run_dir, "trajectories.jsonl"))
+        self.assertBadInput("trajectories.jsonl", "missing")
+
+    def test_trajectory_line_that_is_not_json(self):
+        self.replace_line("trajectories.jsonl", 1, '{"episode": 1, "grid": [6, 6]')
+        self.assertBadInput("trajectories.jsonl", "line 2", "not JSON")
+
+    def test_trajectory_line_lacking_a_key(self):
+        broken = json.loads(json.dumps(SINGLE_EPISODES[2]))
+        del broken["agents"][0]["positions"]
+        self.replace_line("trajectories.jsonl", 2, json.dumps(broken))
+        self.assertBadInput("trajectories.jsonl", "line 3", "positions")
+
+    def test_trajectory_with_a_bad_heading(self):
+        broken = json.loads(json.dumps(SINGLE_EPISODES[0]))
+        broken["agents"][0]["start_heading"] = 7
+        self.replace_line("trajectories.jsonl", 0, json.dumps(broken))
+        self.assertBadInput("trajectories.jsonl", "line 1", "start_heading")
+
+    def test_empty_trajectories(self):
+        self.replace_file("trajectories.jsonl", "\n")
+        self.assertBadInput("trajectories.jsonl", "no episodes")
+
+    def test_missing_evaluation(self):
+        os.remove(os.path.join(self.run_dir, "evaluation.json"))
+        self.assertBadInput("evaluation.json", "missing")
+
+    def test_evaluation_that_is_not_json(self):
+        self.replace_file("evaluation.json", "episodes: 5\n")
+        self.assertBadInput("evaluation.json", "not JSON")
+
+    def test_evaluation_with_wrong_shape(self):
+        self.replace_file("evaluation.json", json.dumps({"episodes": 5, "agents": {"agent": 0}}))
+        self.assertBadInput("evaluation.json", "agents")
+
+    def test_evaluation_agent_with_short_frequencies(self):
+        evaluation = evaluation_json(SINGLE_EPISODES)
+        evaluation["agents"][0]["action_frequencies"] = [0.5, 0.5]
+        self.replace_file("evaluation.json", json.dumps(evaluation))
+        self.assertBadInput("evaluation.json", "action_frequencies")
+
+    def test_evaluation_of_another_run(self):
+        self.replace_file("evaluation.json", json.dumps(evaluation_json(DUAL_EPISODES)))
+        self.assertBadInput("evaluation.json", "trajectories.jsonl")
+
+    def test_summary_that_is_not_json(self):
+        self.replace_file("summary.json", "{")
+        self.assertBadInput("summary.json")
+
+
+# ---------------------------------------------------------------------------
+# The pieces: geometry, labels, panel choice, smoothing
+
+
+class GeometryTest(unittest.TestCase):
+    def test_sides_relative_to_north(self):
+        self.assertEqual(imbue_plot.destination_side((3, 0), 0, (1, 4)), "left")
+        self.assertEqual(imbue_plot.destination_side((3, 0), 0, (3, 5)), "straight")
+        self.assertEqual(imbue_plot.destination_side((3, 0), 0, (5, 0)), "right")
+
+    def test_sides_follow_the_start_heading(self):
+        # Heading east from (0, 2): north is on the left, south on the right.
+        self.assertEqual(imbue_plot.destination_side((0, 2), 1, (3, 5)), "left")
+        self.assertEqual(imbue_plot.destination_side((0, 2), 1, (4, 2)), "straight")
+        self.assertEqual(imbue_plot.destination_side((0, 2), 1, (1, 0)), "right")
+        # Heading south: east is on the left.
+        self.assertEqual(imbue_plot.destination_side((3, 5), 2, (5, 5)), "left")
+
+    def test_behind_is_not_straight(self):
+        self.assertEqual(imbue_plot.destination_side((3, 3), 0, (3, 1)), "behind")
+
+
+class LabelTest(unittest.TestCase):
+    def test_right_turn_prior(self):
+        self.assertEqual(imbue_plot.prior_label([0.0, 0.6, 0.4]), "right turns: [0, .6, .4]")
+
+    def test_left_turn_prior(self):
+        self.assertEqual(imbue_plot.prior_label([0.4, 0.6, 0.0]), "left turns: [.4, .6, 0]")
+
+    def test_other_priors(self):
+        self.assertEqual(imbue_plot.prior_label([0.25, 0.5, 0.25]), "prior [.25, .5, .25]")
+        self.assertEqual(imbue_plot.prior_label([0.0, 1.0, 0.0]), "prior [0, 1, 0]")
+
+
+class PanelSelectionTest(unittest.TestCase):
+    def test_single_agent_situations_are_found(self):
+        chosen = [(e["episode"], fits) for _, e, fits in imbue_plot.select_panels(parsed(SINGLE_EPISODES))]
+        # Of the two right-hand episodes, the longer one (4) shows more of the path.
+        self.assertEqual(chosen, [(0, True), (1, True), (4, True)])
+
+    def test_dual_agent_situations_are_found(self):
+        chosen = [(e["episode"], fits) for _, e, fits in imbue_plot.select_panels(parsed(DUAL_EPISODES))]
+        self.assertEqual(chosen, [(0, True), (1, True), (2, True), (3, True)])
+
+    def test_roles_come_from_the_priors_not_the_order(self):
+        swapped = [episode(e["episode"], [(a["prior"], a["actions"], tuple(a["destination"]))
+                                          for a in reversed(e["agents"])]) for e in DUAL_EPISODES]
+        chosen = [e["episode"] for _, e, _ in imbue_plot.select_panels(parsed(swapped))]
+        self.assertEqual(chosen, [0, 1, 2, 3])
+
+    def test_missing_situations_fall_back_and_say_so(self):
+        panels = imbue_plot.select_panels(parsed(DUAL_EPISODES[:2]))
+        self.assertEqual([fits for _, _, fits in panels], [True, True, False, False])
+        caption = imbue_plot.panel_caption("c", *panels[2])
+        self.assertIn("No evaluated episode fits", caption)
+
+    def test_shared_cells_are_drawn_apart(self):
+        self.assertGreater(abs(imbue_plot.agent_offset(0, 2) - imbue_plot.agent_offset(1, 2)).sum(), 0.1)
+
+
+class SmoothingTest(unittest.TestCase):
+    def test_moving_average_keeps_a_constant_and_its_length(self):
+        values = imbue_plot.np.full(17, 4.0)
+        smoothed = imbue_plot.moving_average(values, 5)
+        self.assertEqual(len(smoothed), 17)
+        self.assertTrue((abs(smoothed - 4.0) < 1e-12).all())
+
+    def test_moving_average_of_a_line_is_the_line_inside(self):
+        values = imbue_plot.np.arange(10, dtype=float)
+        self.assertAlmostEqual(imbue_plot.moving_average(values, 3)[5], 5.0)
+
+    def test_window_is_odd(self):
+        for count in (1, 5, 40, 300, 3000, 100000):
+            self.assertEqual(imbue_plot.smoothing_window(count) % 2, 1)
+
+
+def parsed(episodes):
+    return [imbue_plot.parse_episode(json.loads(json.dumps(e)), "test") for e in episodes]
+
+
+if __name__ == "__main__":
+    unittest.main()
