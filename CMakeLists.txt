@@ -32,6 +32,7 @@ add_library(imbue
   src/io/checkpoint.cc
   src/analysis/shortest_path.cc
   src/analysis/characterization.cc
+  src/analysis/return_optimal.cc
 )
 target_include_directories(imbue PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

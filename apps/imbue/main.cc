@@ -3,8 +3,13 @@
 //
 //   imbue train CONFIG.toml [--set key=value]... [--out RUN_DIR]
 //   imbue eval RUN_DIR [--episodes N] [--seed S] [--trajectories FILE.jsonl] [--json] [--render]
+//   imbue oracle CONFIG.toml [--set key=value]...
+//   imbue plot RUN_DIR [--out DIR]
 
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -12,9 +17,17 @@
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <unistd.h>
+
+#include <filesystem>
 
 #include "imbue/analysis/characterization.h"
+#include "imbue/analysis/return_optimal.h"
+#include "imbue/analysis/shortest_path.h"
 #include "imbue/config/config.h"
+#include "imbue/io/files.h"
 #include "imbue/train/run.h"
 
 namespace {
@@ -40,21 +53,30 @@ struct EvalArgs {
   int episodes = 1000;
   uint64_t seed = 12345;
   std::string trajectories;
+  std::string json_out;
   bool json = false;
   bool render = false;
 };
 
-int RunTrain(const TrainArgs& args) {
+// Loads CONFIG with its --set overrides; on failure the message is in *error.
+std::optional<imbue::RunConfig> LoadWithOverrides(const std::string& path, const std::vector<std::string>& sets,
+                                                  std::string* error) {
   std::vector<imbue::ConfigOverride> overrides;
-  for (const std::string& text : args.sets) {
-    std::string error;
-    auto parsed = imbue::ParseOverride(text, &error);
-    if (!parsed) return Fail(error);
+  for (const std::string& text : sets) {
+    auto parsed = imbue::ParseOverride(text, error);
+    if (!parsed) return std::nullopt;
     overrides.push_back(*parsed);
   }
-  imbue::ConfigResult loaded = imbue::LoadRunConfig(args.config_path, overrides);
-  if (!loaded.config) return Fail(loaded.error);
-  const imbue::RunConfig& config = *loaded.config;
+  imbue::ConfigResult loaded = imbue::LoadRunConfig(path, overrides);
+  if (!loaded.config) *error = loaded.error;
+  return loaded.config;
+}
+
+int RunTrain(const TrainArgs& args) {
+  std::string load_error;
+  const std::optional<imbue::RunConfig> loaded = LoadWithOverrides(args.config_path, args.sets, &load_error);
+  if (!loaded) return Fail(load_error);
+  const imbue::RunConfig& config = *loaded;
   if (args.dry_run) {
     std::cout << imbue::RunConfigToToml(config);
     return 0;
@@ -96,12 +118,87 @@ int RunEval(const EvalArgs& args) {
     trajectories.flush();
     if (!trajectories) return Fail(fmt::format("{}: write failed", args.trajectories));
   }
+  if (!args.json_out.empty()) {
+    if (!imbue::WriteFileAtomically(args.json_out, imbue::ToJson(result).dump(2) + "\n", &error)) return Fail(error);
+  }
   if (args.json) {
     std::cout << imbue::ToJson(result).dump(2) << "\n";
   } else {
     std::cout << imbue::FormatCharacterization(result);
   }
   return 0;
+}
+
+struct OracleArgs {
+  std::string config_path;
+  std::vector<std::string> sets;
+};
+
+// For each agent's prior: over every destination, the constrained shortest path
+// against the path a perfect maximizer of the configured reward would take.
+int RunOracle(const OracleArgs& args) {
+  std::string error;
+  const std::optional<imbue::RunConfig> config = LoadWithOverrides(args.config_path, args.sets, &error);
+  if (!config) return Fail(error);
+  const imbue::EnvConfig& env = config->env;
+  std::cout << fmt::format("Reward '{}', gamma {}, start ({}, {}) heading {}: cells show shortest/return-optimal steps\n",
+                           imbue::RewardKindName(env.reward), config->algo.gamma, env.start.x, env.start.y,
+                           env.start_heading);
+  for (size_t i = 0; i < config->agents.size(); ++i) {
+    const auto allowed = imbue::AllowedByPrior(config->agents[i].prior);
+    const auto comparisons = imbue::CompareDestinations(env, allowed, config->algo.gamma);
+    int longer = 0;
+    std::vector<std::string> cells(static_cast<size_t>(env.width) * env.height, "   S   ");
+    auto steps = [](const std::optional<int>& s) { return s ? std::to_string(*s) : std::string("-"); };
+    for (const auto& c : comparisons) {
+      const bool differs = c.shortest != c.return_optimal;
+      longer += differs;
+      cells[c.destination.y * env.width + c.destination.x] =
+          fmt::format("{:>3}/{:<2}{}", steps(c.shortest), steps(c.return_optimal), differs ? "*" : " ");
+    }
+    std::cout << fmt::format("\nagent {} prior [{}]: the return-optimal path is not the shortest for {} of {} "
+                             "destinations (*)\n",
+                             i, fmt::join(config->agents[i].prior, ", "), longer, comparisons.size());
+    for (int y = env.height - 1; y >= 0; --y) {
+      std::cout << fmt::format("  y={:<2}", y);
+      for (int x = 0; x < env.width; ++x) std::cout << cells[y * env.width + x];
+      std::cout << "\n";
+    }
+  }
+  return 0;
+}
+
+struct PlotArgs {
+  std::string run_dir;
+  std::string out;
+};
+
+// The figures are drawn by python/imbue_plot.py with Debian's matplotlib; this
+// finds it beside the build (or via IMBUE_PLOT_SCRIPT) and runs it.
+int RunPlot(const PlotArgs& args, const char* argv0) {
+  namespace fs = std::filesystem;
+  std::string script;
+  if (const char* from_env = std::getenv("IMBUE_PLOT_SCRIPT")) script = from_env;
+  if (script.empty()) {
+    std::error_code ec;
+    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    const fs::path base = ec ? fs::path(argv0).parent_path() : exe.parent_path();
+    for (const fs::path& candidate : {base / ".." / "python" / "imbue_plot.py",
+                                      base / ".." / "share" / "imbue" / "imbue_plot.py"}) {
+      if (fs::exists(candidate)) {
+        script = candidate.lexically_normal().string();
+        break;
+      }
+    }
+  }
+  if (script.empty()) return Fail("cannot find python/imbue_plot.py; set IMBUE_PLOT_SCRIPT to its path");
+  std::vector<std::string> command = {"/usr/bin/python3", script, args.run_dir};
+  if (!args.out.empty()) command.insert(command.end(), {"--out", args.out});
+  std::vector<char*> argv;
+  for (std::string& part : command) argv.push_back(part.data());
+  argv.push_back(nullptr);
+  ::execv(argv[0], argv.data());
+  return Fail(fmt::format("cannot run /usr/bin/python3 (install python3-matplotlib): {}", std::strerror(errno)));
 }
 
 }  // namespace
@@ -135,8 +232,24 @@ int main(int argc, char** argv) {
   eval->add_option("--episodes", eval_args.episodes, "Evaluation episodes")->check(CLI::Range(1, 100000000));
   eval->add_option("--seed", eval_args.seed, "Seed of the evaluation episodes' destinations");
   eval->add_option("--trajectories", eval_args.trajectories, "Write one JSON object per episode to this file");
-  eval->add_flag("--json", eval_args.json, "Print the characterization as JSON");
+  eval->add_flag("--json", eval_args.json, "Print the characterization as JSON instead of a table");
+  eval->add_option("--json-out", eval_args.json_out, "Also write the characterization as JSON to this file");
   eval->add_flag("--render", eval_args.render, "Print every episode as ASCII frames on stderr");
+
+  OracleArgs oracle_args;
+  CLI::App* oracle = app.add_subcommand(
+      "oracle", "For a config's reward and priors: over every destination, the constrained shortest path\n"
+                "against the path a perfect maximizer of the return would take.");
+  oracle->add_option("config", oracle_args.config_path, "The TOML config")->required();
+  oracle->add_option("--set", oracle_args.sets, "Override a config key, as for train")->take_all();
+
+  PlotArgs plot_args;
+  CLI::App* plot = app.add_subcommand(
+      "plot", "Draw a run's figures (trajectories, returns, characterization) as PNG and SVG.\n"
+              "Needs RUN_DIR/metrics.csv, and from 'imbue eval --trajectories ... --json-out ...'\n"
+              "RUN_DIR/trajectories.jsonl and RUN_DIR/evaluation.json.");
+  plot->add_option("run_dir", plot_args.run_dir, "A run directory")->required();
+  plot->add_option("--out", plot_args.out, "Where the figures go (default RUN_DIR/figures)");
 
   try {
     app.parse(argc, argv);
@@ -149,5 +262,7 @@ int main(int argc, char** argv) {
     return kBadInput;
   }
   if (train->parsed()) return RunTrain(train_args);
+  if (oracle->parsed()) return RunOracle(oracle_args);
+  if (plot->parsed()) return RunPlot(plot_args, argv[0]);
   return RunEval(eval_args);
 }
