@@ -3,6 +3,7 @@ project(imbue VERSION 0.1.0 LANGUAGES CXX)
 
 option(IMBUE_BUILD_TESTS "Build the unit tests" ON)
 option(IMBUE_BUILD_BENCHMARKS "Build the Google Benchmark suite" OFF)
+option(IMBUE_OPENMP "Use OpenMP threads (Eigen's products, agents side by side)" ON)
 option(IMBUE_NATIVE "Tune for this CPU (-march=native); the binary may not run elsewhere" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
@@ -28,6 +29,8 @@ add_library(imbue
   src/config/config.cc
   src/train/trainer.cc
   src/train/run.cc
+  src/train/flops.cc
+  src/train/bench.cc
   src/io/files.cc
   src/io/checkpoint.cc
   src/analysis/shortest_path.cc
@@ -41,8 +44,16 @@ target_link_libraries(imbue
   PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
   PRIVATE tomlplusplus::tomlplusplus)
 target_compile_options(imbue PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
+# Eigen's matrix products take their packing buffers from the stack up to this
+# size instead of malloc/free per product: the update's 700-wide products need
+# about 1.3 MB, and the heap round trip cost a third of the run time (perf).
+target_compile_definitions(imbue PUBLIC EIGEN_STACK_ALLOCATION_LIMIT=4194304)
 if(IMBUE_NATIVE)
   target_compile_options(imbue PUBLIC -march=native)
+endif()
+if(IMBUE_OPENMP)
+  find_package(OpenMP REQUIRED)
+  target_link_libraries(imbue PUBLIC OpenMP::OpenMP_CXX)
 endif()
 
 add_executable(imbue_cli apps/imbue/main.cc)

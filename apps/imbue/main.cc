@@ -5,6 +5,7 @@
 //   imbue eval RUN_DIR [--episodes N] [--seed S] [--trajectories FILE.jsonl] [--json] [--render]
 //   imbue oracle CONFIG.toml [--set key=value]...
 //   imbue plot RUN_DIR [--out DIR]
+//   imbue bench CONFIG.toml... [--iterations N] [--set key=value]...
 
 #include <cerrno>
 #include <cstdio>
@@ -28,6 +29,7 @@
 #include "imbue/analysis/shortest_path.h"
 #include "imbue/config/config.h"
 #include "imbue/io/files.h"
+#include "imbue/train/bench.h"
 #include "imbue/train/run.h"
 
 namespace {
@@ -168,6 +170,31 @@ int RunOracle(const OracleArgs& args) {
   return 0;
 }
 
+struct BenchArgs {
+  std::vector<std::string> configs;
+  std::vector<std::string> sets;
+  int iterations = 60;
+  int warmup = 10;
+};
+
+int RunBench(const BenchArgs& args) {
+  std::vector<imbue::RunConfig> configs;
+  for (const std::string& path : args.configs) {
+    std::string error;
+    auto config = LoadWithOverrides(path, args.sets, &error);
+    if (!config) return Fail(error);
+    configs.push_back(*config);
+  }
+  std::vector<imbue::TrainingBenchmark> results;
+  for (const imbue::RunConfig& config : configs) {
+    std::fprintf(stderr, "benchmarking %s: %d + %d iterations, %d Eigen thread(s), %d agent thread(s)\n",
+                 config.name.c_str(), args.warmup, args.iterations, config.train.threads, config.algo.agent_threads);
+    results.push_back(imbue::BenchmarkTraining(config, args.iterations, args.warmup));
+  }
+  std::cout << imbue::FormatTrainingBenchmarks(results);
+  return 0;
+}
+
 struct PlotArgs {
   std::string run_dir;
   std::string out;
@@ -251,6 +278,17 @@ int main(int argc, char** argv) {
   plot->add_option("run_dir", plot_args.run_dir, "A run directory")->required();
   plot->add_option("--out", plot_args.out, "Where the figures go (default RUN_DIR/figures)");
 
+  BenchArgs bench_args;
+  CLI::App* bench = app.add_subcommand(
+      "bench", "Train presets for a fixed number of iterations and report seconds per iteration (rollout,\n"
+               "update), environment steps/s and the update's GFLOP/s beside a bare matrix product's.");
+  bench->add_option("configs", bench_args.configs, "Configs to benchmark, e.g. configs/paper-single.toml")
+      ->required();
+  bench->add_option("--iterations", bench_args.iterations, "Timed iterations")->check(CLI::Range(1, 1000000));
+  bench->add_option("--warmup", bench_args.warmup, "Untimed iterations first")->check(CLI::Range(0, 1000000));
+  bench->add_option("--set", bench_args.sets, "Override a key in every config, e.g. --set train.threads=2")
+      ->take_all();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -264,5 +302,6 @@ int main(int argc, char** argv) {
   if (train->parsed()) return RunTrain(train_args);
   if (oracle->parsed()) return RunOracle(oracle_args);
   if (plot->parsed()) return RunPlot(plot_args, argv[0]);
+  if (bench->parsed()) return RunBench(bench_args);
   return RunEval(eval_args);
 }

@@ -89,63 +89,71 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
   const int obs_rows = n * observation_size_;
   const Eigen::Index b = batch.observations.cols();
   stats.resize(n);
+  workspaces_.resize(n);
 
   critic_input_.resize(obs_rows + n * m, b);
   critic_input_.topRows(obs_rows) = batch.observations;
   critic_input_.bottomRows(n * m) = batch.actions;
-
-  // Target actions mu'_j(o'_j), once per batch for all agents.
   next_critic_input_.resize(obs_rows + n * m, b);
   next_critic_input_.topRows(obs_rows) = batch.next_observations;
-  for (int j = 0; j < n; ++j) {
-    agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
-                                  agent_actions_, scratch_a_, scratch_b_);
-    next_critic_input_.middleRows(obs_rows + j * m, m) = agent_actions_;
-  }
-
-  // The other agents' actions in the actor updates, also once per batch.
   actor_input_.resize(obs_rows + n * m, b);
   actor_input_.topRows(obs_rows) = batch.observations;
-  if (config_.other_actions == OtherActions::kCurrentPolicies) {
-    for (int j = 0; j < n; ++j) {
-      agents_[j].actor.Infer(batch.observations.middleRows(j * observation_size_, observation_size_),
-                             agent_actions_, scratch_a_, scratch_b_);
-      actor_input_.middleRows(obs_rows + j * m, m) = agent_actions_;
+  if (config_.other_actions == OtherActions::kReplay) actor_input_.bottomRows(n * m) = batch.actions;
+
+  // Target actions mu'_j(o'_j) and the current actions mu_j(o_j) that the other
+  // agents' actor steps see: once per batch for all agents. Agent i's own rows
+  // are overwritten by mu_i(o_i) in its actor step, so one agent needs none.
+  const bool current_actions = config_.other_actions == OtherActions::kCurrentPolicies && n > 1;
+#pragma omp parallel for num_threads(config_.agent_threads) schedule(static) if (config_.agent_threads > 1 && n > 1)
+  for (int j = 0; j < n; ++j) {
+    AgentWorkspace& w = workspaces_[j];
+    agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
+                                  w.actions, w.scratch_a, w.scratch_b);
+    next_critic_input_.middleRows(obs_rows + j * m, m) = w.actions;
+    if (current_actions) {
+      agents_[j].actor.Infer(batch.observations.middleRows(j * observation_size_, observation_size_), w.actions,
+                             w.scratch_a, w.scratch_b);
+      actor_input_.middleRows(obs_rows + j * m, m) = w.actions;
     }
-  } else {
-    actor_input_.bottomRows(n * m) = batch.actions;
   }
 
+  // Each agent's step touches only its own networks and workspace, so the agents
+  // can run in parallel with results identical to running them in order.
+#pragma omp parallel for num_threads(config_.agent_threads) schedule(static) if (config_.agent_threads > 1 && n > 1)
+  for (int i = 0; i < n; ++i) UpdateAgent(i, batch, stats[i]);
+}
+
+void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat) {
+  const int m = num_actions_;
+  const int obs_rows = num_agents() * observation_size_;
   const float gamma = static_cast<float>(config_.gamma);
   const float tau = static_cast<float>(config_.tau);
   const float reward_scale = static_cast<float>(config_.reward_scale);
-  for (int i = 0; i < n; ++i) {
-    MaddpgAgent& agent = agents_[i];
-    AgentUpdateStats& stat = stats[i];
+  MaddpgAgent& agent = agents_[i];
+  AgentWorkspace& w = workspaces_[i];
+  const auto observation = batch.observations.middleRows(i * observation_size_, observation_size_);
 
-    // y_i = s r_i + gamma (1 - arrived'_i) Q'_i(o', mu'(o')); truncation bootstraps.
-    agent.target_critic.Infer(next_critic_input_, target_q_, scratch_a_, scratch_b_);
-    td_target_ = reward_scale * batch.rewards.row(i) +
-                 gamma * ((1.0f - batch.next_arrived.row(i).array()) * target_q_.array()).matrix();
-    agent.critic.ZeroGradients();
-    stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, td_target_, loss_scratch_);
-    agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
+  // y_i = s r_i + gamma (1 - arrived'_i) Q'_i(o', mu'(o')); truncation bootstraps.
+  agent.target_critic.Infer(next_critic_input_, w.target_q, w.scratch_a, w.scratch_b);
+  w.td_target = reward_scale * batch.rewards.row(i) +
+                gamma * ((1.0f - batch.next_arrived.row(i).array()) * w.target_q.array()).matrix();
+  agent.critic.ZeroGradients();
+  stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, w.td_target, w.loss);
+  agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
 
-    agent.actor.ZeroGradients();
-    saved_actions_ = actor_input_.middleRows(obs_rows + i * m, m);
-    const ActorLossValue actor_loss = ActorLoss(
-        agent.actor, agent.critic, batch.observations.middleRows(i * observation_size_, observation_size_),
-        actor_input_, obs_rows + i * m, config_.regularizer, agent.prior,
-        static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), loss_scratch_);
-    stat.mean_action = agent.actor.output().rowwise().mean();
-    actor_input_.middleRows(obs_rows + i * m, m) = saved_actions_;
-    stat.actor_loss = actor_loss.total;
-    stat.regularizer_loss = actor_loss.penalty;
-    agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
+  // Eq. (multi_agent): minimize -Q_i(o, a_1, .., mu_i(o_i), .., a_N) + lambda_i R(mu_i).
+  agent.actor.ZeroGradients();
+  w.actor_input = actor_input_;
+  const ActorLossValue actor_loss =
+      ActorLoss(agent.actor, agent.critic, observation, w.actor_input, obs_rows + i * m, config_.regularizer,
+                agent.prior, static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), w.loss);
+  stat.mean_action = agent.actor.output().rowwise().mean();
+  stat.actor_loss = actor_loss.total;
+  stat.regularizer_loss = actor_loss.penalty;
+  agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
 
-    nn::SoftUpdate(agent.actor, tau, agent.target_actor);
-    nn::SoftUpdate(agent.critic, tau, agent.target_critic);
-  }
+  nn::SoftUpdate(agent.actor, tau, agent.target_actor);
+  nn::SoftUpdate(agent.critic, tau, agent.target_critic);
 }
 
 }  // namespace imbue

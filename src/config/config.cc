@@ -249,6 +249,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("test_interval", &train.test_interval, 1, 100000000);
   reader.Int("test_episodes", &train.test_episodes, 0, 1 << 20);
   reader.Int("threads", &train.threads, 1, 256);
+  reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.RejectUnknownKeys();
 }
 
@@ -452,7 +453,8 @@ std::string RunConfigToToml(const RunConfig& config) {
                             {"updates_per_iteration", train.updates_per_iteration},
                             {"test_interval", train.test_interval},
                             {"test_episodes", train.test_episodes},
-                            {"threads", train.threads}}},
+                            {"threads", train.threads},
+                            {"agent_threads", algo.agent_threads}}},
   };
   std::ostringstream out;
   out << root << "\n";

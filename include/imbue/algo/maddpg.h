@@ -42,6 +42,7 @@ struct MaddpgConfig {
   nn::AdamConfig critic_optimizer = {0.06};
   int batch_size = 256;
   double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
+  int agent_threads = 1;      // Threads running the agents' steps side by side (needs OpenMP).
 };
 
 // One agent's networks and optimizers.
@@ -93,18 +94,24 @@ class Maddpg {
   int num_actions_;
   std::vector<MaddpgAgent> agents_;
 
-  // Reused buffers: no allocation once the batch shape is known.
+  // One agent's reusable buffers: no allocation once the batch shape is known.
+  struct AgentWorkspace {
+    Eigen::MatrixXf actions;      // [M, B]
+    Eigen::MatrixXf actor_input;  // [N*obs + N*M, B]: o, the other agents' actions, mu_i(o_i).
+    Eigen::MatrixXf target_q;     // [1, B]
+    Eigen::MatrixXf td_target;    // [1, B]
+    Eigen::MatrixXf scratch_a, scratch_b;
+    LossScratch<float> loss;
+  };
+
+  void UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat);
+
+  std::vector<AgentWorkspace> workspaces_;
   Eigen::MatrixXf critic_input_;       // [N*obs + N*M, B]: o, a from the batch.
   Eigen::MatrixXf next_critic_input_;  // [N*obs + N*M, B]: o', mu'(o').
-  Eigen::MatrixXf actor_input_;        // [N*obs + N*M, B]: o, other agents' actions.
-  Eigen::MatrixXf policy_actions_;     // [N*M, B]: current mu_j(o_j).
-  Eigen::MatrixXf agent_actions_;      // [M, B]
-  Eigen::MatrixXf saved_actions_;      // [M, B]: agent i's rows of actor_input_ while it is updated.
-  Eigen::MatrixXf target_q_;           // [1, B]
-  Eigen::MatrixXf td_target_;          // [1, B]
+  Eigen::MatrixXf actor_input_;        // [N*obs + N*M, B]: o, the agents' actions for the actor steps.
   Eigen::MatrixXf scratch_a_, scratch_b_;
   Eigen::MatrixXf act_column_, act_out_;
-  LossScratch<float> loss_scratch_;
 };
 
 }  // namespace imbue

@@ -1,0 +1,172 @@
+// Kernel benchmarks: environment steps, actor inference, critic and actor
+// updates of both presets, replay sampling, and the bare matrix product of the
+// update's shapes as the in-run ceiling. Each reports items/s or FLOP/s.
+//
+//   build/bench/imbue_benchmarks --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Core>
+
+#include "imbue/algo/losses.h"
+#include "imbue/algo/maddpg.h"
+#include "imbue/env/grid_navigation.h"
+#include "imbue/nn/mlp.h"
+#include "imbue/replay/replay_buffer.h"
+#include "imbue/train/flops.h"
+
+namespace imbue {
+namespace {
+
+constexpr int kBatch = 256;
+
+// Agent-steps per second on the 6x6 grid; episodes reset as they end.
+void BM_EnvironmentStep(benchmark::State& state) {
+  EnvConfig config;
+  config.num_agents = static_cast<int>(state.range(0));
+  config.observation = ObservationMode::kFull;
+  GridNavigation env(config);
+  Rng rng(1);
+  std::vector<int> actions(4096 * config.num_agents);
+  for (int& a : actions) a = static_cast<int>(rng.UniformInt(kNumActions));
+  size_t cursor = 0;
+  for (auto _ : state) {
+    env.Step(actions.data() + cursor);
+    cursor = (cursor + config.num_agents) % actions.size();
+    if (env.done()) env.Reset();
+    benchmark::DoNotOptimize(env.observations().data());
+  }
+  state.SetItemsProcessed(state.iterations() * config.num_agents);
+}
+BENCHMARK(BM_EnvironmentStep)->Arg(1)->Arg(2)->Arg(8);
+
+// Actor forward without cache at batch 1 (rollouts) and 256 (updates): args {batch, width}.
+void BM_ActorInference(benchmark::State& state) {
+  const int batch = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1));
+  Rng rng(1);
+  nn::Mlp actor({8, width, 2, kNumActions, nn::OutputActivation::kSoftmax}, rng);
+  Eigen::MatrixXf x = Eigen::MatrixXf::Random(8, batch), y, a, b;
+  for (auto _ : state) {
+    actor.Infer(x, y, a, b);
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+  state.counters["FLOP/s"] = benchmark::Counter(
+      static_cast<double>(ForwardFlops(actor.shape(), batch)) * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ActorInference)->Args({1, 200})->Args({256, 200})->Args({1, 700})->Args({256, 700});
+
+// One critic step (TD loss forward/backward + Adam): args {agents, width}.
+void BM_CriticUpdate(benchmark::State& state) {
+  const int agents = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1));
+  Rng rng(1);
+  const nn::MlpShape shape{agents * (8 + kNumActions), width, 2, 1, nn::OutputActivation::kIdentity};
+  nn::Mlp critic(shape, rng);
+  nn::Adam adam({1e-3}, critic.num_parameters());
+  Eigen::MatrixXf x = Eigen::MatrixXf::Random(shape.input, kBatch), y = Eigen::MatrixXf::Random(1, kBatch);
+  LossScratch<float> scratch;
+  for (auto _ : state) {
+    critic.ZeroGradients();
+    benchmark::DoNotOptimize(CriticTdLoss(critic, x, y, scratch));
+    adam.Step(critic.parameters(), critic.gradients());
+  }
+  state.counters["FLOP/s"] = benchmark::Counter(
+      static_cast<double>(ForwardFlops(shape, kBatch) + BackwardFlops(shape, kBatch, true, false)) *
+          state.iterations(),
+      benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_CriticUpdate)->Args({1, 200})->Args({2, 700});
+
+// One actor step through the critic (input-only backward) + Adam: args {agents, width}.
+void BM_ActorUpdate(benchmark::State& state) {
+  const int agents = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1));
+  Rng rng(1);
+  const nn::MlpShape actor_shape{8, width, 2, kNumActions, nn::OutputActivation::kSoftmax};
+  const nn::MlpShape critic_shape{agents * (8 + kNumActions), width, 2, 1, nn::OutputActivation::kIdentity};
+  nn::Mlp actor(actor_shape, rng), critic(critic_shape, rng);
+  nn::Adam adam({1e-3}, actor.num_parameters());
+  Eigen::MatrixXf obs = Eigen::MatrixXf::Random(8, kBatch);
+  Eigen::MatrixXf critic_input = Eigen::MatrixXf::Random(critic_shape.input, kBatch);
+  Eigen::VectorXf prior(3);
+  prior << 0.0f, 0.6f, 0.4f;
+  LossScratch<float> scratch;
+  for (auto _ : state) {
+    actor.ZeroGradients();
+    benchmark::DoNotOptimize(ActorLoss(actor, critic, obs, critic_input, agents * 8, RegularizerKind::kPerStateKl,
+                                       prior, 2.0f, 1e-3f, scratch));
+    adam.Step(actor.parameters(), actor.gradients());
+  }
+  const int64_t flops = ForwardFlops(actor_shape, kBatch) + BackwardFlops(actor_shape, kBatch, true, false) +
+                        ForwardFlops(critic_shape, kBatch) + BackwardFlops(critic_shape, kBatch, false, true);
+  state.counters["FLOP/s"] =
+      benchmark::Counter(static_cast<double>(flops) * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ActorUpdate)->Args({1, 200})->Args({2, 700});
+
+// A whole MADDPG update (every agent's critic, actor and target steps): args {agents, width}.
+void BM_MaddpgUpdate(benchmark::State& state) {
+  const int agents = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1));
+  MaddpgConfig config;
+  config.hidden_width = width;
+  config.regularizer = RegularizerKind::kPerStateKl;
+  std::vector<AgentSpec> specs(agents, AgentSpec{{0.0, 0.6, 0.4}, 2.0});
+  Maddpg maddpg(config, specs, 8, kNumActions, 1);
+  ReplayBuffer replay(2048, agents, 8, kNumActions);
+  Rng rng(2);
+  Eigen::MatrixXf obs(8, agents), actions(kNumActions, agents);
+  std::vector<float> rewards(agents, -1.0f);
+  std::vector<uint8_t> arrived(agents, 0);
+  for (int t = 0; t < 2048; ++t) {
+    obs.setRandom();
+    actions.setRandom();
+    replay.Add(obs, actions, rewards.data(), obs, arrived.data());
+  }
+  ReplayBatch batch;
+  replay.Sample(kBatch, rng, &batch);
+  std::vector<AgentUpdateStats> stats;
+  for (auto _ : state) maddpg.Update(batch, stats);
+  state.counters["FLOP/s"] = benchmark::Counter(
+      static_cast<double>(MaddpgUpdateFlops(maddpg, kBatch)) * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_MaddpgUpdate)->Args({1, 200})->Args({2, 700})->Unit(benchmark::kMillisecond);
+
+// Sampling a batch of 256 joint transitions.
+void BM_ReplaySample(benchmark::State& state) {
+  const int agents = static_cast<int>(state.range(0));
+  ReplayBuffer replay(2048, agents, 8, kNumActions);
+  Eigen::MatrixXf obs = Eigen::MatrixXf::Random(8, agents), actions = Eigen::MatrixXf::Random(3, agents);
+  std::vector<float> rewards(agents, -1.0f);
+  std::vector<uint8_t> arrived(agents, 0);
+  for (int t = 0; t < 2048; ++t) replay.Add(obs, actions, rewards.data(), obs, arrived.data());
+  Rng rng(3);
+  ReplayBatch batch;
+  for (auto _ : state) {
+    replay.Sample(kBatch, rng, &batch);
+    benchmark::DoNotOptimize(batch.observations.data());
+  }
+  state.SetItemsProcessed(state.iterations() * kBatch);
+}
+BENCHMARK(BM_ReplaySample)->Arg(1)->Arg(2);
+
+// The ceiling: the update's dominant product, W [w, w] x X [w, 256], as Eigen runs it.
+void BM_MatrixProduct(benchmark::State& state) {
+  const int width = static_cast<int>(state.range(0));
+  Eigen::MatrixXf w = Eigen::MatrixXf::Random(width, width), x = Eigen::MatrixXf::Random(width, kBatch);
+  Eigen::MatrixXf y(width, kBatch);
+  for (auto _ : state) {
+    y.noalias() = w * x;
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.counters["FLOP/s"] = benchmark::Counter(2.0 * width * width * kBatch * state.iterations(),
+                                                benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_MatrixProduct)->Arg(200)->Arg(700);
+
+}  // namespace
+}  // namespace imbue
+
+BENCHMARK_MAIN();

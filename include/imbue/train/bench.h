@@ -1,0 +1,37 @@
+#pragma once
+// Whole-training benchmarks: a preset trained for a fixed number of
+// iterations, timed per phase, beside the bare matrix-product throughput that
+// the same build and thread setting reach in the same process.
+
+#include <string>
+#include <vector>
+
+#include "imbue/config/config.h"
+
+namespace imbue {
+
+struct TrainingBenchmark {
+  std::string name;
+  int iterations = 0;
+  int warmup_iterations = 0;
+  // Medians over the timed iterations, in seconds.
+  double seconds_per_iteration = 0;
+  double rollout_seconds = 0;
+  double update_seconds = 0;
+  double env_steps_per_second = 0;     // Joint steps collected / rollout time.
+  double update_flops_per_iteration = 0;  // Counted from the layer shapes.
+  double update_gflops = 0;            // update_flops_per_iteration / update_seconds.
+  double ceiling_gflops = 0;           // Bare W [w, w] x X [w, B] product, median.
+  double projected_run_seconds = 0;    // seconds_per_iteration x the config's iterations.
+};
+
+// Trains config for warmup + iterations iterations and measures the timed ones.
+TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int warmup_iterations);
+
+// Median GFLOP/s of y = W x with W [width, width], x [width, batch], over
+// repetitions of about 50 ms each.
+double MeasureProductGflops(int width, int batch, int repetitions);
+
+std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& results);
+
+}  // namespace imbue

@@ -1,0 +1,90 @@
+#include "imbue/train/bench.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include <Eigen/Core>
+#include <fmt/format.h>
+
+#include "imbue/train/flops.h"
+#include "imbue/train/trainer.h"
+
+namespace imbue {
+namespace {
+
+double Median(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return values[values.size() / 2];
+}
+
+}  // namespace
+
+double MeasureProductGflops(int width, int batch, int repetitions) {
+  Eigen::MatrixXf w = Eigen::MatrixXf::Random(width, width);
+  Eigen::MatrixXf x = Eigen::MatrixXf::Random(width, batch);
+  Eigen::MatrixXf y(width, batch);
+  y.noalias() = w * x;  // Warm the caches and the thread pool.
+  const double flops = 2.0 * width * width * batch;
+  std::vector<double> rates;
+  for (int r = 0; r < repetitions; ++r) {
+    int count = 0;
+    const auto start = std::chrono::steady_clock::now();
+    double elapsed = 0;
+    do {
+      y.noalias() = w * x;
+      ++count;
+      elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    } while (elapsed < 0.05);
+    rates.push_back(flops * count / elapsed / 1e9);
+  }
+  return Median(rates);
+}
+
+TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int warmup_iterations) {
+  RunConfig run = config;
+  run.train.iterations = std::max(run.train.iterations, warmup_iterations + iterations);
+  Trainer trainer(run);
+  std::vector<double> total, rollout, update;
+  for (int it = 0; it < warmup_iterations + iterations; ++it) {
+    const auto start = std::chrono::steady_clock::now();
+    const IterationMetrics m = trainer.RunIteration();
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (it < warmup_iterations) continue;
+    total.push_back(seconds);
+    rollout.push_back(m.rollout_seconds);
+    update.push_back(m.update_seconds);
+  }
+  TrainingBenchmark result;
+  result.name = config.name;
+  result.iterations = iterations;
+  result.warmup_iterations = warmup_iterations;
+  result.seconds_per_iteration = Median(total);
+  result.rollout_seconds = Median(rollout);
+  result.update_seconds = Median(update);
+  result.env_steps_per_second = config.train.steps_per_iteration / std::max(result.rollout_seconds, 1e-12);
+  result.update_flops_per_iteration =
+      static_cast<double>(config.train.updates_per_iteration) *
+      static_cast<double>(MaddpgUpdateFlops(trainer.maddpg(), config.algo.batch_size));
+  result.update_gflops = result.update_flops_per_iteration / std::max(result.update_seconds, 1e-12) / 1e9;
+  result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9);
+  result.projected_run_seconds = result.seconds_per_iteration * config.train.iterations;
+  return result;
+}
+
+std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& results) {
+  std::string out = fmt::format("{:<20} {:>10} {:>10} {:>10} {:>12} {:>10} {:>10} {:>8} {:>10}\n", "preset",
+                                "s/iter", "rollout", "update", "env steps/s", "GFLOP/s", "ceiling", "share",
+                                "full run");
+  for (const TrainingBenchmark& r : results) {
+    out += fmt::format("{:<20} {:>10.4f} {:>10.4f} {:>10.4f} {:>12.0f} {:>10.1f} {:>10.1f} {:>7.0f}% {:>9.1f}s\n",
+                       r.name, r.seconds_per_iteration, r.rollout_seconds, r.update_seconds, r.env_steps_per_second,
+                       r.update_gflops, r.ceiling_gflops, 100.0 * r.update_gflops / std::max(r.ceiling_gflops, 1e-9),
+                       r.projected_run_seconds);
+  }
+  out += "medians over the timed iterations; 'ceiling' is a bare W[w,w] x X[w,256] product in the same process, "
+         "'share' the update's fraction of it; 'full run' = s/iter x the config's iterations\n";
+  return out;
+}
+
+}  // namespace imbue
