@@ -3,6 +3,26 @@ include(GoogleTest)
 
 add_executable(imbue_tests
   grid_navigation_test.cc
+  shortest_path_test.cc
+  layers_test.cc
+  mlp_test.cc
+  adam_test.cc
+  losses_test.cc
+  regularizer_test.cc
+  exploration_test.cc
+  replay_buffer_test.cc
+  config_test.cc
+  checkpoint_test.cc
+  maddpg_test.cc
+  determinism_test.cc
+  cli_test.cc
 )
-target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main)
-gtest_discover_tests(imbue_tests DISCOVERY_TIMEOUT 60)
+target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_options(imbue_tests PRIVATE -Wall -Wextra)
+# The CLI tests run the real binary.
+add_dependencies(imbue_tests imbue_cli)
+target_compile_definitions(imbue_tests PRIVATE
+  IMBUE_CLI_PATH="$<TARGET_FILE:imbue_cli>"
+  IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(imbue_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

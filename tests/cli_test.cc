@@ -1,0 +1,482 @@
+// The imbue binary end to end: bad inputs exit 2 and write nothing; a short
+// train then eval produce the documented files and consistent JSON.
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "test_util.h"
+
+#ifndef IMBUE_CLI_PATH
+#error "IMBUE_CLI_PATH must name the imbue binary"
+#endif
+
+namespace imbue {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using imbue::testing::TempDir;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  std::stringstream out;
+  out << file.rdbuf();
+  return out.str();
+}
+
+void WriteAll(const std::string& path, const std::string& text) {
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  file << text;
+}
+
+std::string Quote(const std::string& s) {
+  std::string out(1, '\'');
+  for (char c : s) {
+    if (c == '\'') {
+      out.append("'\\''");
+    } else {
+      out.push_back(c);
+    }
+  }
+  out.push_back('\'');
+  return out;
+}
+
+struct CliResult {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+// Runs the binary with arguments (each quoted for the shell); stdout and stderr are captured.
+CliResult RunCli(const std::vector<std::string>& args, const TempDir& scratch) {
+  static int counter = 0;
+  const std::string out_path = scratch / ("stdout-" + std::to_string(counter));
+  const std::string err_path = scratch / ("stderr-" + std::to_string(counter++));
+  std::string command = Quote(IMBUE_CLI_PATH);
+  for (const std::string& arg : args) {
+    command.push_back(' ');
+    command.append(Quote(arg));
+  }
+  command.append(" >").append(Quote(out_path)).append(" 2>").append(Quote(err_path)).append(" </dev/null");
+  const int status = std::system(command.c_str());
+  CliResult result;
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  result.out = ReadAll(out_path);
+  result.err = ReadAll(err_path);
+  return result;
+}
+
+// A small, valid config: the spec's environment and one right-turning agent.
+const char* const kGoodConfig = R"(name = "cli-test"
+seed = 4
+
+[env]
+observation = "heading"
+
+[[agents]]
+prior = [0.0, 0.6, 0.4]
+
+[algo]
+hidden_width = 16
+
+[train]
+iterations = 5
+test_interval = 5
+test_episodes = 2
+)";
+
+// kGoodConfig with `line` put into `[table]`: inserted under its header, or a
+// new table appended when kGoodConfig has none (TOML forbids defining a table twice).
+std::string GoodConfigWith(const std::string& table, const std::string& line) {
+  std::string text = kGoodConfig;
+  const std::string header = "[" + table + "]\n";
+  const size_t at = text.find(header);
+  if (at == std::string::npos) return text + "\n" + header + line + "\n";
+  return text.insert(at + header.size(), line + "\n");
+}
+
+std::string Replace(std::string text, const std::string& from, const std::string& to) {
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) text.replace(at, from.size(), to);
+  return text;
+}
+
+struct BadConfig {
+  std::string label;
+  std::string toml;
+  std::string key;  // The message must name it.
+};
+
+std::vector<BadConfig> BadConfigs() {
+  return {
+      {"unknown key", GoodConfigWith("algo", "lamda = 2.0"), "algo.lambda"},
+      {"wrong type", GoodConfigWith("train", "steps_per_iteration = \"ten\""), "train.steps_per_iteration"},
+      {"wrong type of iterations", Replace(kGoodConfig, "iterations = 5", "iterations = \"ten\""),
+       "train.iterations"},
+      {"negative prior entry", std::string(kGoodConfig) + "\n[[agents]]\nprior = [-0.2, 0.6, 0.6]\n",
+       "agents[1].prior"},
+      {"prior sum", std::string(kGoodConfig) + "\n[[agents]]\nprior = [0.3, 0.6, 0.4]\n", "agents[1].prior"},
+      {"prior length", std::string(kGoodConfig) + "\n[[agents]]\nprior = [0.4, 0.6]\n", "agents[1].prior"},
+      {"negative lambda", GoodConfigWith("algo", "lambda = -2.0"), "algo.lambda"},
+      {"gamma above 1", GoodConfigWith("algo", "gamma = 1.01"), "algo.gamma"},
+      {"gamma below 0", GoodConfigWith("algo", "gamma = -0.5"), "algo.gamma"},
+      {"tau zero", GoodConfigWith("algo", "tau = 0.0"), "algo.tau"},
+      {"tau above 1", GoodConfigWith("algo", "tau = 1.2"), "algo.tau"},
+      {"batch above capacity", GoodConfigWith("algo", "batch_size = 4096"), "algo.batch_size"},
+      {"start outside", GoodConfigWith("env", "start = [6, 0]"), "env.start"},
+      {"start negative", GoodConfigWith("env", "start = [0, -1]"), "env.start"},
+  };
+}
+
+TEST(Cli, EveryBadConfigExitsTwoAndCreatesNothing) {
+  TempDir dir;
+  for (const BadConfig& bad : BadConfigs()) {
+    SCOPED_TRACE(bad.label);
+    const std::string config = dir / "bad.toml";
+    WriteAll(config, bad.toml);
+    const std::string out = dir / "run-out";
+    const CliResult r = RunCli({"train", config, "--out", out, "-q"}, dir);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << "the run directory was created";
+    EXPECT_NE(r.err.find(bad.key), std::string::npos) << r.err;
+  }
+}
+
+TEST(Cli, BadOverridesExitTwoAndCreateNothing) {
+  TempDir dir;
+  const std::string config = dir / "good.toml";
+  WriteAll(config, kGoodConfig);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"train.iteratons=5", "train.iterations"},
+      {"algo.gamma=7", "algo.gamma"},
+      {"agents[0].prior=[0.5,0.6,0.4]", "agents[0].prior"},
+      {"noequals", "noequals"},
+  };
+  for (const auto& [set, key] : cases) {
+    SCOPED_TRACE(set);
+    const std::string out = dir / "run-out";
+    const CliResult r = RunCli({"train", config, "--set", set, "--out", out, "-q"}, dir);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+    EXPECT_NE(r.err.find(key), std::string::npos) << r.err;
+  }
+}
+
+TEST(Cli, MissingConfigFileExitsTwo) {
+  TempDir dir;
+  const std::string out = dir / "run-out";
+  const CliResult r = RunCli({"train", dir / "nope.toml", "--out", out, "-q"}, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("nope.toml"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Cli, DryRunPrintsTheResolvedConfigAndWritesNothing) {
+  TempDir dir;
+  const std::string config = dir / "good.toml";
+  WriteAll(config, kGoodConfig);
+  const std::string out = dir / "run-out";
+  const CliResult r = RunCli({"train", config, "--set", "seed=9", "--dry-run", "--out", out}, dir);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_NE(r.out.find("seed = 9"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("hidden_width = 16"), std::string::npos) << r.out;
+}
+
+TEST(Cli, EvalOfAMissingDirectoryExitsTwoNamingIt) {
+  TempDir dir;
+  const std::string missing = dir / "no-such-run";
+  const CliResult r = RunCli({"eval", missing}, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(missing), std::string::npos) << r.err;
+}
+
+TEST(Cli, EvalOfADirectoryWithoutACheckpointExitsTwoNamingIt) {
+  TempDir dir;
+  const std::string empty = dir / "empty-run";
+  fs::create_directories(empty);
+  CliResult r = RunCli({"eval", empty}, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(empty), std::string::npos) << r.err;
+
+  // A config but no checkpoint: the message names the missing checkpoint.
+  WriteAll(dir / "empty-run/config.toml", kGoodConfig);
+  r = RunCli({"eval", empty}, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("checkpoint.bin"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(empty), std::string::npos) << r.err;
+}
+
+// One short training run shared by the tests below.
+class CliTrained : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    WriteAll(*dir_ / "good.toml", kGoodConfig);
+    run_dir_ = *dir_ / "run";
+    train_result_ = new CliResult(RunCli({"train", *dir_ / "good.toml", "--set", "train.iterations=5", "--set",
+                                          "algo.hidden_width=16", "--out", run_dir_, "-q"},
+                                         *dir_));
+  }
+  static void TearDownTestSuite() {
+    delete train_result_;
+    delete dir_;
+  }
+  void SetUp() override { ASSERT_EQ(train_result_->exit_code, 0) << train_result_->err; }
+
+  static TempDir* dir_;
+  static std::string run_dir_;
+  static CliResult* train_result_;
+};
+TempDir* CliTrained::dir_ = nullptr;
+std::string CliTrained::run_dir_;
+CliResult* CliTrained::train_result_ = nullptr;
+
+TEST_F(CliTrained, TrainWritesTheRunDirectory) {
+  for (const char* name : {"config.toml", "metrics.csv", "checkpoint.bin", "summary.json"}) {
+    EXPECT_TRUE(fs::exists(fs::path(run_dir_) / name)) << name;
+  }
+  // metrics.csv: a header and one row per iteration.
+  std::istringstream metrics(ReadAll(run_dir_ + "/metrics.csv"));
+  std::string line;
+  int lines = 0;
+  while (std::getline(metrics, line)) ++lines;
+  EXPECT_EQ(lines, 1 + 5);
+  const json summary = json::parse(ReadAll(run_dir_ + "/summary.json"));
+  EXPECT_EQ(summary["name"], "cli-test");
+  EXPECT_EQ(summary["seed"], 4);
+  EXPECT_EQ(summary["iterations"], 5);
+  EXPECT_EQ(summary["agents"], 1);
+  EXPECT_EQ(summary["env_steps"], 5 * 256);
+  // The saved config is the resolved one, overrides included.
+  const std::string config = ReadAll(run_dir_ + "/config.toml");
+  EXPECT_NE(config.find("hidden_width = 16"), std::string::npos) << config;
+  EXPECT_NE(config.find("iterations = 5"), std::string::npos) << config;
+}
+
+TEST_F(CliTrained, TrainRefusesToOverwriteWithoutForce) {
+  const std::string checkpoint = run_dir_ + "/checkpoint.bin";
+  const std::string before = ReadAll(checkpoint);
+  const CliResult r = RunCli({"train", *dir_ / "good.toml", "--set", "seed=5", "--out", run_dir_, "-q"}, *dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(run_dir_), std::string::npos) << r.err;
+  EXPECT_EQ(ReadAll(checkpoint), before);
+}
+
+std::vector<json> ReadJsonLines(const std::string& path) {
+  std::vector<json> lines;
+  std::istringstream in(ReadAll(path));
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    lines.push_back(json::parse(line));
+  }
+  return lines;
+}
+
+// The spec's step rule, written out independently of the library.
+void StepBySpec(int& x, int& y, int& heading, int action) {
+  static const int dx[4] = {0, 1, 0, -1}, dy[4] = {1, 0, -1, 0};
+  heading = (heading + (action - 1) + 4) % 4;
+  const int nx = x + dx[heading], ny = y + dy[heading];
+  if (nx >= 0 && nx < 6 && ny >= 0 && ny < 6) {
+    x = nx;
+    y = ny;
+  }
+}
+
+// Runs eval --json --trajectories on run_dir and checks the two outputs against
+// each other and against the spec's step rule, for any number of agents.
+void CheckEvalOutputs(const std::string& run_dir, const TempDir& scratch, const std::vector<json>& priors) {
+  const size_t n = priors.size();
+  const std::string trajectories = scratch / "trajectories.jsonl";
+  const int episodes = 25;
+  const CliResult r = RunCli({"eval", run_dir, "--episodes", std::to_string(episodes), "--seed", "7",
+                              "--trajectories", trajectories, "--json"},
+                             scratch);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json result;
+  ASSERT_NO_THROW(result = json::parse(r.out)) << r.out;
+  for (const char* key : {"episodes", "seed", "all_arrived_episodes", "mean_return", "agents"}) {
+    ASSERT_TRUE(result.contains(key)) << key;
+  }
+  EXPECT_EQ(result["episodes"], episodes);
+  EXPECT_EQ(result["seed"], 7);
+  ASSERT_EQ(result["agents"].size(), n);
+  for (size_t i = 0; i < n; ++i) {
+    const json& agent = result["agents"][i];
+    for (const char* key : {"prior", "action_counts", "action_frequencies", "forbidden_actions", "episodes",
+                            "arrivals", "success_rate", "mean_steps", "optimal_episodes", "optimal_fraction",
+                            "mean_optimality_ratio", "unreachable_episodes"}) {
+      ASSERT_TRUE(agent.contains(key)) << key;
+    }
+    EXPECT_EQ(agent["prior"], priors[i]);
+  }
+
+  const std::vector<json> lines = ReadJsonLines(trajectories);
+  ASSERT_EQ(lines.size(), static_cast<size_t>(episodes));  // One line per episode.
+  std::vector<std::vector<int64_t>> counts(n, std::vector<int64_t>(3, 0));
+  std::vector<int64_t> forbidden(n, 0);
+  std::vector<int> arrivals(n, 0);
+  std::vector<double> step_sums(n, 0.0);
+  int all_arrived = 0;
+  double return_sum = 0;
+  for (int e = 0; e < episodes; ++e) {
+    SCOPED_TRACE(::testing::Message() << "episode " << e);
+    const json& t = lines[e];
+    EXPECT_EQ(t["episode"], e);
+    EXPECT_EQ(t["grid"], json::parse("[6, 6]"));
+    const int steps = t["steps"];
+    EXPECT_GE(steps, 1);
+    EXPECT_LE(steps, 50);
+    ASSERT_EQ(t["agents"].size(), n);
+    bool every_agent_arrived = true;
+    size_t longest = 0;
+    for (size_t i = 0; i < n; ++i) {
+      SCOPED_TRACE(::testing::Message() << "agent " << i);
+      const json& a = t["agents"][i];
+      EXPECT_EQ(a["prior"], priors[i]);
+      EXPECT_EQ(a["start"], json::parse("[3, 0]"));
+      EXPECT_EQ(a["start_heading"], 0);
+      const int dest_x = a["destination"][0], dest_y = a["destination"][1];
+      EXPECT_FALSE(dest_x == 3 && dest_y == 0);
+      const json& positions = a["positions"];
+      const json& headings = a["headings"];
+      const json& actions = a["actions"];
+      // One position per step of the episode; one action per step before the agent arrived.
+      ASSERT_EQ(positions.size(), static_cast<size_t>(steps));
+      ASSERT_EQ(headings.size(), static_cast<size_t>(steps));
+      ASSERT_LE(actions.size(), static_cast<size_t>(steps));
+      const bool arrived = a["arrived"];
+      every_agent_arrived = every_agent_arrived && arrived;
+      longest = std::max(longest, actions.size());
+      if (arrived) {
+        ++arrivals[i];
+        step_sums[i] += static_cast<double>(actions.size());
+      } else {
+        EXPECT_EQ(actions.size(), static_cast<size_t>(steps));  // It acted on every step.
+      }
+      // Replay the actions with the spec's rule: positions, headings and the return follow.
+      int x = 3, y = 0, heading = 0;
+      double expected_return = 0;
+      for (size_t k = 0; k < actions.size(); ++k) {
+        const int action = actions[k];
+        ASSERT_GE(action, 0);
+        ASSERT_LT(action, 3);
+        ++counts[i][action];
+        forbidden[i] += priors[i][action].get<double>() == 0.0;
+        StepBySpec(x, y, heading, action);
+        EXPECT_EQ(positions[k], json::array({x, y})) << "step " << k;
+        EXPECT_EQ(headings[k], heading) << "step " << k;
+        const bool at_destination = x == dest_x && y == dest_y;
+        EXPECT_EQ(at_destination, arrived && k + 1 == actions.size()) << "step " << k;
+        expected_return -= std::hypot(dest_x - x, dest_y - y);
+      }
+      // After arrival the agent stays where it is.
+      for (size_t k = actions.size(); k < static_cast<size_t>(steps); ++k) {
+        EXPECT_EQ(positions[k], json::array({dest_x, dest_y})) << "step " << k;
+        EXPECT_EQ(headings[k], heading) << "step " << k;
+      }
+      EXPECT_NEAR(a["return"].get<double>(), expected_return, 1e-4);
+      return_sum += expected_return;
+    }
+    EXPECT_EQ(t["terminated"].get<bool>(), every_agent_arrived);
+    if (every_agent_arrived) {
+      ++all_arrived;
+      EXPECT_EQ(static_cast<size_t>(steps), longest);  // It ends when the last agent arrives.
+    } else {
+      EXPECT_EQ(steps, 50);  // Truncated.
+    }
+  }
+  EXPECT_EQ(result["all_arrived_episodes"], all_arrived);
+  EXPECT_NEAR(result["mean_return"].get<double>(), return_sum / episodes, 1e-3);
+  for (size_t i = 0; i < n; ++i) {
+    SCOPED_TRACE(::testing::Message() << "agent " << i);
+    const json& agent = result["agents"][i];
+    EXPECT_EQ(agent["action_counts"], json(counts[i]));
+    EXPECT_EQ(agent["forbidden_actions"], forbidden[i]);
+    EXPECT_EQ(agent["arrivals"], arrivals[i]);
+    EXPECT_EQ(agent["episodes"], episodes);
+    EXPECT_NEAR(agent["success_rate"].get<double>(), static_cast<double>(arrivals[i]) / episodes, 1e-12);
+    if (arrivals[i] > 0) {
+      EXPECT_NEAR(agent["mean_steps"].get<double>(), step_sums[i] / arrivals[i], 1e-9);
+    }
+    EXPECT_LE(agent["optimal_episodes"].get<int>(), arrivals[i]);
+    EXPECT_EQ(agent["unreachable_episodes"], 0);  // Straight and one turn direction reach every cell.
+    const int64_t total = counts[i][0] + counts[i][1] + counts[i][2];
+    ASSERT_GT(total, 0);
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_NEAR(agent["action_frequencies"][j].get<double>(), static_cast<double>(counts[i][j]) / total, 1e-12);
+    }
+  }
+}
+
+TEST_F(CliTrained, EvalJsonAndTrajectoriesAreConsistent) {
+  CheckEvalOutputs(run_dir_, *dir_, {json::parse("[0.0, 0.6, 0.4]")});
+}
+
+TEST(CliTwoAgents, EvalJsonAndTrajectoriesAreConsistent) {
+  TempDir dir;
+  WriteAll(dir / "two.toml", std::string(kGoodConfig) + "\n[[agents]]\nprior = [0.4, 0.6, 0.0]\n");
+  const std::string run = dir / "run";
+  const CliResult trained = RunCli({"train", dir / "two.toml", "--out", run, "-q"}, dir);
+  ASSERT_EQ(trained.exit_code, 0) << trained.err;
+  CheckEvalOutputs(run, dir, {json::parse("[0.0, 0.6, 0.4]"), json::parse("[0.4, 0.6, 0.0]")});
+}
+
+TEST_F(CliTrained, EvalIsRepeatableForASeed) {
+  const CliResult a = RunCli({"eval", run_dir_, "--episodes", "10", "--seed", "3", "--json"}, *dir_);
+  const CliResult b = RunCli({"eval", run_dir_, "--episodes", "10", "--seed", "3", "--json"}, *dir_);
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  EXPECT_EQ(a.out, b.out);
+  const CliResult text = RunCli({"eval", run_dir_, "--episodes", "10"}, *dir_);
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_FALSE(text.out.empty());
+}
+
+TEST_F(CliTrained, CorruptedCheckpointIsRejected) {
+  const std::string copy = *dir_ / "corrupt-run";
+  fs::remove_all(copy);
+  fs::copy(run_dir_, copy, fs::copy_options::recursive);
+  std::string bytes = ReadAll(copy + "/checkpoint.bin");
+  ASSERT_GT(bytes.size(), 100u);
+  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5A);
+  WriteAll(copy + "/checkpoint.bin", bytes);
+  const CliResult r = RunCli({"eval", copy, "--episodes", "3"}, *dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("checkpoint.bin"), std::string::npos) << r.err;
+
+  // A truncated checkpoint too.
+  WriteAll(copy + "/checkpoint.bin", bytes.substr(0, bytes.size() - 7));
+  EXPECT_EQ(RunCli({"eval", copy, "--episodes", "3"}, *dir_).exit_code, 2);
+}
+
+TEST_F(CliTrained, CheckpointOfAnotherArchitectureIsRejected) {
+  const std::string copy = *dir_ / "other-arch-run";
+  fs::remove_all(copy);
+  fs::copy(run_dir_, copy, fs::copy_options::recursive);
+  std::string config = ReadAll(copy + "/config.toml");
+  const size_t at = config.find("hidden_width = 16");
+  ASSERT_NE(at, std::string::npos);
+  config.replace(at, std::string("hidden_width = 16").size(), "hidden_width = 17");
+  WriteAll(copy + "/config.toml", config);
+  const CliResult r = RunCli({"eval", copy, "--episodes", "3"}, *dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("architecture"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace imbue

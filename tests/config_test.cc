@@ -1,0 +1,450 @@
+// ParseRunConfig on TOML strings: round trips, every validation error naming
+// its key, and --set overrides.
+
+#include "imbue/config/config.h"
+
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+namespace imbue {
+namespace {
+
+// A valid config in which every key differs from its default.
+const char* const kFullConfig = R"(
+name = "roundtrip"
+seed = 17
+
+[env]
+width = 7
+height = 5
+start = [2, 1]
+start_heading = 3
+max_steps = 40
+observation = "full"
+
+[[agents]]
+prior = [0.0, 0.6, 0.4]
+
+[[agents]]
+prior = [0.4, 0.6, 0.0]
+lambda = 5.5
+
+[algo]
+gamma = 0.9
+tau = 0.1
+lambda = 3.0
+regularizer = "per_state_kl"
+kl_floor = 0.01
+other_actions = "replay"
+hidden_width = 33
+hidden_layers = 3
+actor_lr = 0.001
+critic_lr = 0.002
+batch_size = 64
+reward_scale = 0.5
+
+[explore]
+kind = "gumbel"
+sigma_start = 0.8
+sigma_end = 0.1
+decay_fraction = 0.5
+temperature = 0.7
+stored = "executed"
+
+[replay]
+capacity = 512
+
+[train]
+iterations = 123
+steps_per_iteration = 32
+updates_per_iteration = 3
+test_interval = 7
+test_episodes = 4
+threads = 2
+)";
+
+// The smallest valid config: one agent with a prior.
+const char* const kMinimal = R"(
+[[agents]]
+prior = [0.0, 0.6, 0.4]
+)";
+
+ConfigResult Parse(const std::string& text, const std::vector<ConfigOverride>& overrides = {}) {
+  return ParseRunConfig(text, "test.toml", overrides);
+}
+
+RunConfig ParseOk(const std::string& text, const std::vector<ConfigOverride>& overrides = {}) {
+  ConfigResult result = Parse(text, overrides);
+  EXPECT_TRUE(result.config.has_value()) << result.error;
+  EXPECT_TRUE(result.error.empty());
+  if (result.config) return *result.config;
+  RunConfig fallback;  // Keeps the caller's agents[0] valid after a failure.
+  fallback.agents = {AgentSpec{{0.0, 0.6, 0.4}, -1.0}};
+  fallback.agent_sets_lambda = {false};
+  return fallback;
+}
+
+// The error for a config, which must be rejected.
+std::string ParseError(const std::string& text, const std::vector<ConfigOverride>& overrides = {}) {
+  ConfigResult result = Parse(text, overrides);
+  EXPECT_FALSE(result.config.has_value()) << "accepted:\n" << text;
+  EXPECT_FALSE(result.error.empty());
+  return result.error;
+}
+
+// A minimal config with `line` placed under `[table]`.
+std::string With(const std::string& table, const std::string& line) {
+  return std::string(kMinimal) + "\n[" + table + "]\n" + line + "\n";
+}
+
+void ExpectEqualConfigs(const RunConfig& a, const RunConfig& b) {
+  EXPECT_EQ(a.name, b.name);
+  EXPECT_EQ(a.seed, b.seed);
+  EXPECT_EQ(a.env.width, b.env.width);
+  EXPECT_EQ(a.env.height, b.env.height);
+  EXPECT_EQ(a.env.num_agents, b.env.num_agents);
+  EXPECT_EQ(a.env.start, b.env.start);
+  EXPECT_EQ(a.env.start_heading, b.env.start_heading);
+  EXPECT_EQ(a.env.max_steps, b.env.max_steps);
+  EXPECT_EQ(a.env.observation, b.env.observation);
+  ASSERT_EQ(a.agents.size(), b.agents.size());
+  for (size_t i = 0; i < a.agents.size(); ++i) {
+    EXPECT_EQ(a.agents[i].prior, b.agents[i].prior) << "agent " << i;
+    EXPECT_EQ(a.agents[i].lambda, b.agents[i].lambda) << "agent " << i;
+  }
+  EXPECT_EQ(a.agent_sets_lambda, b.agent_sets_lambda);
+  EXPECT_EQ(a.default_lambda, b.default_lambda);
+  EXPECT_EQ(a.algo.gamma, b.algo.gamma);
+  EXPECT_EQ(a.algo.tau, b.algo.tau);
+  EXPECT_EQ(a.algo.regularizer, b.algo.regularizer);
+  EXPECT_EQ(a.algo.kl_floor, b.algo.kl_floor);
+  EXPECT_EQ(a.algo.other_actions, b.algo.other_actions);
+  EXPECT_EQ(a.algo.hidden_width, b.algo.hidden_width);
+  EXPECT_EQ(a.algo.hidden_layers, b.algo.hidden_layers);
+  EXPECT_EQ(a.algo.actor_optimizer.learning_rate, b.algo.actor_optimizer.learning_rate);
+  EXPECT_EQ(a.algo.critic_optimizer.learning_rate, b.algo.critic_optimizer.learning_rate);
+  EXPECT_EQ(a.algo.batch_size, b.algo.batch_size);
+  EXPECT_EQ(a.algo.reward_scale, b.algo.reward_scale);
+  EXPECT_EQ(a.explore.kind, b.explore.kind);
+  EXPECT_EQ(a.explore.sigma_start, b.explore.sigma_start);
+  EXPECT_EQ(a.explore.sigma_end, b.explore.sigma_end);
+  EXPECT_EQ(a.explore.decay_fraction, b.explore.decay_fraction);
+  EXPECT_EQ(a.explore.temperature, b.explore.temperature);
+  EXPECT_EQ(a.explore.stored, b.explore.stored);
+  EXPECT_EQ(a.replay_capacity, b.replay_capacity);
+  EXPECT_EQ(a.train.iterations, b.train.iterations);
+  EXPECT_EQ(a.train.steps_per_iteration, b.train.steps_per_iteration);
+  EXPECT_EQ(a.train.updates_per_iteration, b.train.updates_per_iteration);
+  EXPECT_EQ(a.train.test_interval, b.train.test_interval);
+  EXPECT_EQ(a.train.test_episodes, b.train.test_episodes);
+  EXPECT_EQ(a.train.threads, b.train.threads);
+}
+
+TEST(Config, ParsesEveryKey) {
+  const RunConfig c = ParseOk(kFullConfig);
+  EXPECT_EQ(c.name, "roundtrip");
+  EXPECT_EQ(c.seed, 17u);
+  EXPECT_EQ(c.env.width, 7);
+  EXPECT_EQ(c.env.height, 5);
+  EXPECT_EQ(c.env.start, (Cell{2, 1}));
+  EXPECT_EQ(c.env.start_heading, 3);
+  EXPECT_EQ(c.env.max_steps, 40);
+  EXPECT_EQ(c.env.observation, ObservationMode::kFull);
+  EXPECT_EQ(c.env.num_agents, 2);
+  ASSERT_EQ(c.agents.size(), 2u);
+  EXPECT_EQ(c.agents[0].prior, (std::vector<double>{0.0, 0.6, 0.4}));
+  EXPECT_EQ(c.agents[1].prior, (std::vector<double>{0.4, 0.6, 0.0}));
+  EXPECT_EQ(c.agents[0].lambda, 3.0);  // algo.lambda for an agent that names none.
+  EXPECT_EQ(c.agents[1].lambda, 5.5);
+  EXPECT_EQ(c.algo.gamma, 0.9);
+  EXPECT_EQ(c.algo.tau, 0.1);
+  EXPECT_EQ(c.algo.regularizer, RegularizerKind::kPerStateKl);
+  EXPECT_EQ(c.algo.kl_floor, 0.01);
+  EXPECT_EQ(c.algo.other_actions, OtherActions::kReplay);
+  EXPECT_EQ(c.algo.hidden_width, 33);
+  EXPECT_EQ(c.algo.hidden_layers, 3);
+  EXPECT_EQ(c.algo.actor_optimizer.learning_rate, 0.001);
+  EXPECT_EQ(c.algo.critic_optimizer.learning_rate, 0.002);
+  EXPECT_EQ(c.algo.batch_size, 64);
+  EXPECT_EQ(c.algo.reward_scale, 0.5);
+  EXPECT_EQ(c.explore.kind, ExplorationKind::kGumbel);
+  EXPECT_EQ(c.explore.sigma_start, 0.8);
+  EXPECT_EQ(c.explore.sigma_end, 0.1);
+  EXPECT_EQ(c.explore.decay_fraction, 0.5);
+  EXPECT_EQ(c.explore.temperature, 0.7);
+  EXPECT_EQ(c.explore.stored, StoredAction::kExecuted);
+  EXPECT_EQ(c.replay_capacity, 512);
+  EXPECT_EQ(c.train.iterations, 123);
+  EXPECT_EQ(c.train.steps_per_iteration, 32);
+  EXPECT_EQ(c.train.updates_per_iteration, 3);
+  EXPECT_EQ(c.train.test_interval, 7);
+  EXPECT_EQ(c.train.test_episodes, 4);
+  EXPECT_EQ(c.train.threads, 2);
+}
+
+TEST(Config, DefaultsFollowTheSpec) {
+  const RunConfig c = ParseOk(kMinimal);
+  EXPECT_EQ(c.env.width, 6);
+  EXPECT_EQ(c.env.height, 6);
+  EXPECT_EQ(c.env.start, (Cell{3, 0}));
+  EXPECT_EQ(c.env.start_heading, 0);
+  EXPECT_EQ(c.env.max_steps, 50);
+  EXPECT_EQ(c.env.num_agents, 1);
+  EXPECT_EQ(c.algo.gamma, 0.95);
+  EXPECT_EQ(c.algo.tau, 0.06);
+  EXPECT_EQ(c.agents[0].lambda, 2.0);
+  EXPECT_EQ(c.algo.actor_optimizer.learning_rate, 0.04);
+  EXPECT_EQ(c.algo.critic_optimizer.learning_rate, 0.06);
+  EXPECT_EQ(c.algo.batch_size, 256);
+  EXPECT_EQ(c.replay_capacity, 2048);
+  EXPECT_EQ(c.train.steps_per_iteration, 256);
+  EXPECT_EQ(c.train.updates_per_iteration, 2);
+  EXPECT_EQ(c.explore.sigma_start, 0.5);
+  EXPECT_EQ(c.explore.sigma_end, 0.05);
+}
+
+TEST(Config, RoundTripsThroughToml) {
+  for (const char* text : {kFullConfig, kMinimal}) {
+    const RunConfig original = ParseOk(text);
+    const std::string toml = RunConfigToToml(original);
+    const RunConfig again = ParseOk(toml);
+    ExpectEqualConfigs(original, again);
+    // And the printed form is a fixed point.
+    EXPECT_EQ(RunConfigToToml(again), toml);
+  }
+}
+
+TEST(Config, RoundTripKeepsAwkwardDoubles) {
+  const RunConfig original = ParseOk(With("algo", "gamma = 0.1234567890123456789\nactor_lr = 3e-7"));
+  const RunConfig again = ParseOk(RunConfigToToml(original));
+  EXPECT_EQ(again.algo.gamma, original.algo.gamma);
+  EXPECT_EQ(again.algo.actor_optimizer.learning_rate, 3e-7);
+}
+
+TEST(Config, UnknownKeySuggestsTheClosest) {
+  std::string error = ParseError(With("algo", "lamda = 2.0"));
+  EXPECT_NE(error.find("algo.lamda"), std::string::npos) << error;
+  EXPECT_NE(error.find("algo.lambda"), std::string::npos) << error;
+  error = ParseError(With("train", "iteratons = 5"));
+  EXPECT_NE(error.find("train.iteratons"), std::string::npos) << error;
+  EXPECT_NE(error.find("train.iterations"), std::string::npos) << error;
+  error = ParseError(std::string(kMinimal) + "sede = 3\n[env]\nwidth = 6\n");
+  // "sede" lands in [[agents]] here, since TOML keys after a table header belong to it.
+  EXPECT_NE(error.find("sede"), std::string::npos) << error;
+}
+
+TEST(Config, UnknownTopLevelKeyAndTable) {
+  std::string error = ParseError(std::string("sed = 3\n") + kMinimal);
+  EXPECT_NE(error.find("sed"), std::string::npos) << error;
+  EXPECT_NE(error.find("seed"), std::string::npos) << error;
+  error = ParseError(With("trian", "iterations = 5"));
+  EXPECT_NE(error.find("trian"), std::string::npos) << error;
+  EXPECT_NE(error.find("train"), std::string::npos) << error;
+}
+
+TEST(Config, WrongTypeNamesTheKey) {
+  std::string error = ParseError(With("train", "iterations = \"ten\""));
+  EXPECT_NE(error.find("train.iterations"), std::string::npos) << error;
+  error = ParseError(With("algo", "gamma = \"high\""));
+  EXPECT_NE(error.find("algo.gamma"), std::string::npos) << error;
+  error = ParseError(With("train", "iterations = 2.5"));
+  EXPECT_NE(error.find("train.iterations"), std::string::npos) << error;
+  error = ParseError(With("env", "observation = 3"));
+  EXPECT_NE(error.find("env.observation"), std::string::npos) << error;
+  error = ParseError(With("env", "observation = \"partial\""));
+  EXPECT_NE(error.find("env.observation"), std::string::npos) << error;
+  error = ParseError(std::string("seed = -1\n") + kMinimal);
+  EXPECT_NE(error.find("seed"), std::string::npos) << error;
+}
+
+TEST(Config, PriorMustBeAProbabilityVector) {
+  std::string error = ParseError("[[agents]]\nprior = [-0.1, 0.6, 0.5]\n");
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.2, 0.6, 0.4]\n");  // Sums to 1.2.
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.1, 0.3, 0.4]\n");  // Sums to 0.8.
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.0, 0.6, 0.4]\n[[agents]]\nprior = [1.5, -0.5, 0.0]\n");
+  EXPECT_NE(error.find("agents[1].prior"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.0, \"a\", 0.4]\n");
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+}
+
+TEST(Config, PriorOfWrongLength) {
+  std::string error = ParseError("[[agents]]\nprior = [0.5, 0.5]\n");
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.25, 0.25, 0.25, 0.25]\n");
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+}
+
+TEST(Config, AgentsAreRequired) {
+  std::string error = ParseError("seed = 1\n");
+  EXPECT_NE(error.find("agents"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nlambda = 1.0\n");
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+}
+
+TEST(Config, LambdaMustBeNonNegative) {
+  std::string error = ParseError(With("algo", "lambda = -1.0"));
+  EXPECT_NE(error.find("algo.lambda"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.0, 0.6, 0.4]\nlambda = -0.5\n");
+  EXPECT_NE(error.find("agents[0].lambda"), std::string::npos) << error;
+  EXPECT_EQ(ParseOk(With("algo", "lambda = 0.0")).agents[0].lambda, 0.0);
+}
+
+TEST(Config, GammaMustBeInTheUnitInterval) {
+  for (const char* bad : {"gamma = 1.5", "gamma = -0.1"}) {
+    const std::string error = ParseError(With("algo", bad));
+    EXPECT_NE(error.find("algo.gamma"), std::string::npos) << error;
+  }
+  EXPECT_EQ(ParseOk(With("algo", "gamma = 0.0")).algo.gamma, 0.0);
+  EXPECT_EQ(ParseOk(With("algo", "gamma = 1.0")).algo.gamma, 1.0);
+}
+
+TEST(Config, TauMustBeInTheHalfOpenUnitInterval) {
+  for (const char* bad : {"tau = 0", "tau = 0.0", "tau = 1.5", "tau = -0.1"}) {
+    const std::string error = ParseError(With("algo", bad));
+    EXPECT_NE(error.find("algo.tau"), std::string::npos) << bad << ": " << error;
+  }
+  EXPECT_EQ(ParseOk(With("algo", "tau = 1.0")).algo.tau, 1.0);
+  EXPECT_EQ(ParseOk(With("algo", "tau = 1")).algo.tau, 1.0);  // An integer is a number.
+}
+
+TEST(Config, BatchMustFitInTheReplayBuffer) {
+  const std::string error = ParseError(std::string(kMinimal) + "[algo]\nbatch_size = 300\n[replay]\ncapacity = 256\n");
+  EXPECT_NE(error.find("algo.batch_size"), std::string::npos) << error;
+  EXPECT_NE(error.find("replay.capacity"), std::string::npos) << error;
+  ParseOk(std::string(kMinimal) + "[algo]\nbatch_size = 256\n[replay]\ncapacity = 256\n");
+  // The default batch (256) against a small buffer.
+  const std::string implicit = ParseError(With("replay", "capacity = 100"));
+  EXPECT_NE(implicit.find("batch_size"), std::string::npos) << implicit;
+}
+
+TEST(Config, StartMustBeInsideTheGrid) {
+  for (const char* bad : {"start = [6, 0]", "start = [-1, 0]", "start = [3, 6]", "start = [0, -2]"}) {
+    const std::string error = ParseError(With("env", bad));
+    EXPECT_NE(error.find("env.start"), std::string::npos) << bad << ": " << error;
+  }
+  // Against the configured size, whatever the key order.
+  const std::string error = ParseError(With("env", "start = [4, 0]\nwidth = 4"));
+  EXPECT_NE(error.find("env.start"), std::string::npos) << error;
+  EXPECT_EQ(ParseOk(With("env", "width = 8\nstart = [7, 5]")).env.start, (Cell{7, 5}));
+  const std::string fraction = ParseError(With("env", "start = [1.5, 0]"));
+  EXPECT_NE(fraction.find("env.start"), std::string::npos) << fraction;
+  const std::string length = ParseError(With("env", "start = [1]"));
+  EXPECT_NE(length.find("env.start"), std::string::npos) << length;
+}
+
+TEST(Config, OtherRangeChecksNameTheirKeys) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"train", "iterations = 0"},       {"algo", "hidden_width = 0"},  {"algo", "kl_floor = 0"},
+      {"algo", "actor_lr = 0"},          {"algo", "batch_size = 0"},    {"explore", "temperature = 0"},
+      {"explore", "decay_fraction = 2"}, {"env", "start_heading = 4"},  {"env", "max_steps = 0"},
+  };
+  for (const auto& [table, line] : cases) {
+    const std::string error = ParseError(With(table, line));
+    const std::string key = std::string(table) + "." + std::string(line).substr(0, std::string(line).find(' '));
+    EXPECT_NE(error.find(key), std::string::npos) << line << ": " << error;
+  }
+}
+
+TEST(Config, SigmaMustNotGrow) {
+  const std::string error = ParseError(With("explore", "sigma_start = 0.1\nsigma_end = 0.5"));
+  EXPECT_NE(error.find("sigma_end"), std::string::npos) << error;
+}
+
+TEST(Config, MalformedTomlIsAnError) {
+  const std::string error = ParseError("[[agents]\nprior = [0, 1, 0]\n");
+  EXPECT_NE(error.find("test.toml"), std::string::npos) << error;
+}
+
+std::vector<ConfigOverride> Overrides(const std::vector<std::string>& texts) {
+  std::vector<ConfigOverride> overrides;
+  for (const std::string& text : texts) {
+    std::string error;
+    auto parsed = ParseOverride(text, &error);
+    EXPECT_TRUE(parsed.has_value()) << text << ": " << error;
+    if (parsed) overrides.push_back(*parsed);
+  }
+  return overrides;
+}
+
+TEST(ConfigOverride, ParsesKeyEqualsValue) {
+  std::string error;
+  auto parsed = ParseOverride("train.iterations=100", &error);
+  ASSERT_TRUE(parsed.has_value());
+  EXPECT_EQ(parsed->key, "train.iterations");
+  EXPECT_EQ(parsed->value, "100");
+  parsed = ParseOverride("agents[0].prior=[0,0.6,0.4]", &error);
+  ASSERT_TRUE(parsed.has_value());
+  EXPECT_EQ(parsed->key, "agents[0].prior");
+  EXPECT_EQ(parsed->value, "[0,0.6,0.4]");
+  EXPECT_FALSE(ParseOverride("train.iterations", &error).has_value());
+  EXPECT_NE(error.find("train.iterations"), std::string::npos) << error;
+  EXPECT_FALSE(ParseOverride("=5", &error).has_value());
+}
+
+TEST(ConfigOverride, ScalarOverrides) {
+  const RunConfig c = ParseOk(kFullConfig, Overrides({"train.iterations=100", "seed=3", "algo.gamma=0.5"}));
+  EXPECT_EQ(c.train.iterations, 100);
+  EXPECT_EQ(c.seed, 3u);
+  EXPECT_EQ(c.algo.gamma, 0.5);
+  EXPECT_EQ(c.algo.tau, 0.1);  // Untouched keys keep the file's values.
+}
+
+TEST(ConfigOverride, OverrideCreatesAMissingTable) {
+  const RunConfig c = ParseOk(kMinimal, Overrides({"train.iterations=100", "algo.hidden_width=16"}));
+  EXPECT_EQ(c.train.iterations, 100);
+  EXPECT_EQ(c.algo.hidden_width, 16);
+}
+
+TEST(ConfigOverride, BareWordIsAString) {
+  EXPECT_EQ(ParseOk(kMinimal, Overrides({"env.observation=full"})).env.observation, ObservationMode::kFull);
+  EXPECT_EQ(ParseOk(kMinimal, Overrides({"env.observation=\"heading\""})).env.observation, ObservationMode::kHeading);
+  EXPECT_EQ(ParseOk(kMinimal, Overrides({"explore.kind=gumbel"})).explore.kind, ExplorationKind::kGumbel);
+}
+
+TEST(ConfigOverride, AgentPriorByBracketOrDottedIndex) {
+  RunConfig c = ParseOk(kFullConfig, Overrides({"agents[0].prior=[0.2,0.6,0.2]"}));
+  EXPECT_EQ(c.agents[0].prior, (std::vector<double>{0.2, 0.6, 0.2}));
+  EXPECT_EQ(c.agents[1].prior, (std::vector<double>{0.4, 0.6, 0.0}));
+  c = ParseOk(kFullConfig, Overrides({"agents.1.prior=[0, 0.6, 0.4]"}));
+  EXPECT_EQ(c.agents[0].prior, (std::vector<double>{0.0, 0.6, 0.4}));
+  EXPECT_EQ(c.agents[1].prior, (std::vector<double>{0.0, 0.6, 0.4}));
+  c = ParseOk(kFullConfig, Overrides({"agents[0].lambda=9"}));
+  EXPECT_EQ(c.agents[0].lambda, 9.0);
+  EXPECT_TRUE(c.agent_sets_lambda[0]);
+}
+
+TEST(ConfigOverride, LaterOverridesWin) {
+  EXPECT_EQ(ParseOk(kMinimal, Overrides({"seed=3", "seed=4"})).seed, 4u);
+}
+
+TEST(ConfigOverride, OverridesAreValidated) {
+  std::string error = ParseError(kMinimal, Overrides({"train.iteratons=5"}));
+  EXPECT_NE(error.find("train.iteratons"), std::string::npos) << error;
+  EXPECT_NE(error.find("train.iterations"), std::string::npos) << error;
+  error = ParseError(kMinimal, Overrides({"bogus=1"}));
+  EXPECT_NE(error.find("bogus"), std::string::npos) << error;
+  error = ParseError(kMinimal, Overrides({"algo.gamma=2"}));
+  EXPECT_NE(error.find("algo.gamma"), std::string::npos) << error;
+  error = ParseError(kMinimal, Overrides({"agents[0].prior=[0.5,0.6,0.4]"}));
+  EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  error = ParseError(kMinimal, Overrides({"agents[3].prior=[0,0.6,0.4]"}));
+  EXPECT_NE(error.find("agents"), std::string::npos) << error;
+  error = ParseError(kMinimal, Overrides({"seed.value=3"}));
+  EXPECT_NE(error.find("seed"), std::string::npos) << error;
+}
+
+TEST(EditDistance, ByHand) {
+  EXPECT_EQ(EditDistance("", ""), 0);
+  EXPECT_EQ(EditDistance("abc", ""), 3);
+  EXPECT_EQ(EditDistance("lamda", "lambda"), 1);
+  EXPECT_EQ(EditDistance("kitten", "sitting"), 3);
+  EXPECT_EQ(EditDistance("flaw", "lawn"), 2);
+}
+
+}  // namespace
+}  // namespace imbue

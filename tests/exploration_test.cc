@@ -1,0 +1,170 @@
+// The behaviour policy: the sigma schedule, Gaussian and Gumbel exploration.
+
+#include "imbue/algo/exploration.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+namespace imbue {
+namespace {
+
+TEST(NoiseScale, LinearFromStartToEndOverTheWholeRun) {
+  ExplorationConfig config;  // 0.5 -> 0.05, decay_fraction 1.
+  EXPECT_DOUBLE_EQ(NoiseScale(config, 0, 100), 0.5);
+  EXPECT_NEAR(NoiseScale(config, 50, 100), 0.275, 1e-12);
+  EXPECT_NEAR(NoiseScale(config, 25, 100), 0.5 - 0.45 * 0.25, 1e-12);
+  EXPECT_NEAR(NoiseScale(config, 100, 100), 0.05, 1e-12);
+}
+
+TEST(NoiseScale, DecayFractionEndsTheDecayEarlyAndHoldsTheEnd) {
+  ExplorationConfig config;
+  config.sigma_start = 1.0;
+  config.sigma_end = 0.2;
+  config.decay_fraction = 0.5;
+  EXPECT_DOUBLE_EQ(NoiseScale(config, 0, 200), 1.0);
+  EXPECT_NEAR(NoiseScale(config, 50, 200), 0.6, 1e-12);   // Halfway through the 100 decay iterations.
+  EXPECT_NEAR(NoiseScale(config, 100, 200), 0.2, 1e-12);
+  EXPECT_NEAR(NoiseScale(config, 150, 200), 0.2, 1e-12);
+  EXPECT_NEAR(NoiseScale(config, 200, 200), 0.2, 1e-12);
+  config.decay_fraction = 0.0;
+  EXPECT_NEAR(NoiseScale(config, 0, 200), 0.2, 1e-12);
+}
+
+TEST(NoiseScale, IsMonotoneNonIncreasing) {
+  ExplorationConfig config;
+  double previous = NoiseScale(config, 0, 30);
+  for (int it = 1; it <= 30; ++it) {
+    const double sigma = NoiseScale(config, it, 30);
+    EXPECT_LE(sigma, previous + 1e-15);
+    EXPECT_GE(sigma, config.sigma_end - 1e-15);
+    previous = sigma;
+  }
+}
+
+TEST(Argmax, TiesGoToTheLowestIndex) {
+  Eigen::VectorXf v(3);
+  v << 0.3f, 0.3f, 0.1f;
+  EXPECT_EQ(Argmax(v), 0);
+  v << 0.1f, 0.4f, 0.4f;
+  EXPECT_EQ(Argmax(v), 1);
+  v << -3.0f, -2.0f, -1.0f;
+  EXPECT_EQ(Argmax(v), 2);
+}
+
+TEST(Explore, GaussianWithZeroSigmaExecutesArgmaxAndStoresMu) {
+  ExplorationConfig config;
+  Rng rng(1);
+  Eigen::VectorXf mu(3), stored(3);
+  mu << 0.2f, 0.1f, 0.7f;
+  for (int k = 0; k < 10; ++k) {
+    EXPECT_EQ(Explore(config, 0.0, mu, rng, stored), 2);
+    EXPECT_EQ(stored, mu);
+  }
+  mu << 0.5f, 0.3f, 0.2f;
+  EXPECT_EQ(Explore(config, 0.0, mu, rng, stored), 0);
+}
+
+TEST(Explore, GaussianStoresTheNoisyVectorAndExecutesItsArgmax) {
+  ExplorationConfig config;
+  Rng rng(2);
+  Eigen::VectorXf mu(3), stored(3);
+  mu << 0.2f, 0.5f, 0.3f;
+  const double sigma = 0.4;
+  const int draws = 20000;
+  double sum = 0, sum_sq = 0;
+  int not_argmax_of_mu = 0;
+  for (int k = 0; k < draws; ++k) {
+    const int executed = Explore(config, sigma, mu, rng, stored);
+    EXPECT_EQ(executed, Argmax(stored));
+    not_argmax_of_mu += executed != 1;
+    for (int j = 0; j < 3; ++j) {
+      const double noise = stored(j) - mu(j);
+      sum += noise;
+      sum_sq += noise * noise;
+    }
+  }
+  const double n = 3.0 * draws;
+  EXPECT_NEAR(sum / n, 0.0, 0.01);
+  EXPECT_NEAR(std::sqrt(sum_sq / n), sigma, 0.02 * sigma);
+  EXPECT_GT(not_argmax_of_mu, draws / 10);  // The noise does change the executed action.
+}
+
+TEST(Explore, ExecutedStorageStoresTheOneHot) {
+  for (ExplorationKind kind : {ExplorationKind::kGaussian, ExplorationKind::kGumbel}) {
+    ExplorationConfig config;
+    config.kind = kind;
+    config.stored = StoredAction::kExecuted;
+    Rng rng(3);
+    Eigen::VectorXf mu(3), stored(3);
+    mu << 0.3f, 0.3f, 0.4f;
+    for (int k = 0; k < 200; ++k) {
+      const int executed = Explore(config, 0.5, mu, rng, stored);
+      ASSERT_GE(executed, 0);
+      ASSERT_LT(executed, 3);
+      Eigen::VectorXf one_hot = Eigen::VectorXf::Zero(3);
+      one_hot(executed) = 1.0f;
+      EXPECT_EQ(stored, one_hot);
+    }
+  }
+}
+
+TEST(Explore, GumbelSamplesActionsWithTheFrequenciesOfMu) {
+  ExplorationConfig config;
+  config.kind = ExplorationKind::kGumbel;
+  Rng rng(4);
+  Eigen::VectorXf mu(3), stored(3);
+  mu << 0.2f, 0.5f, 0.3f;
+  int counts[3] = {0, 0, 0};
+  const int draws = 30000;
+  for (int k = 0; k < draws; ++k) {
+    const int executed = Explore(config, 0.0, mu, rng, stored);
+    ++counts[executed];
+    // The stored vector is the relaxed sample: a distribution whose argmax was executed.
+    EXPECT_NEAR(stored.sum(), 1.0f, 1e-5f);
+    EXPECT_GE(stored.minCoeff(), 0.0f);
+    EXPECT_EQ(Argmax(stored), executed);
+  }
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(counts[j] / static_cast<double>(draws), mu(j), 0.015) << "action " << j;
+}
+
+TEST(Explore, GumbelNeverSamplesAZeroProbabilityAction) {
+  ExplorationConfig config;
+  config.kind = ExplorationKind::kGumbel;
+  Rng rng(5);
+  Eigen::VectorXf mu(3), stored(3);
+  mu << 0.0f, 0.6f, 0.4f;
+  for (int k = 0; k < 5000; ++k) {
+    EXPECT_NE(Explore(config, 0.0, mu, rng, stored), 0);
+    EXPECT_TRUE(stored.allFinite());
+  }
+}
+
+TEST(Explore, SameSeedSameActions) {
+  ExplorationConfig config;
+  Rng a(9), b(9);
+  Eigen::VectorXf mu(3), sa(3), sb(3);
+  mu << 0.3f, 0.4f, 0.3f;
+  for (int k = 0; k < 100; ++k) {
+    EXPECT_EQ(Explore(config, 0.3, mu, a, sa), Explore(config, 0.3, mu, b, sb));
+    EXPECT_EQ(sa, sb);
+  }
+}
+
+TEST(Explore, KindAndStoredNamesRoundTrip) {
+  for (ExplorationKind kind : {ExplorationKind::kGaussian, ExplorationKind::kGumbel}) {
+    ExplorationKind parsed;
+    ASSERT_TRUE(ParseExplorationKind(ExplorationKindName(kind), &parsed));
+    EXPECT_EQ(parsed, kind);
+  }
+  for (StoredAction stored : {StoredAction::kBehaviour, StoredAction::kExecuted}) {
+    StoredAction parsed;
+    ASSERT_TRUE(ParseStoredAction(StoredActionName(stored), &parsed));
+    EXPECT_EQ(parsed, stored);
+  }
+  ExplorationKind unused;
+  EXPECT_FALSE(ParseExplorationKind("uniform", &unused));
+}
+
+}  // namespace
+}  // namespace imbue

@@ -1,0 +1,182 @@
+// The free-function layers of nn/layers.h: hand-computed forward values and
+// finite-difference checks of every backward formula, in double precision.
+
+#include "imbue/nn/layers.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "test_util.h"
+
+namespace imbue::nn {
+namespace {
+
+using Md = Matrix<double>;
+using Vd = Vector<double>;
+using imbue::testing::GradientsMatch;
+using imbue::testing::NumericGradient;
+
+Md RandomMatrix(int rows, int cols, unsigned seed) {
+  std::srand(seed);
+  return Md::Random(rows, cols);
+}
+
+Eigen::VectorXd Flat(const Md& m) { return Eigen::Map<const Eigen::VectorXd>(m.data(), m.size()); }
+
+TEST(Linear, ForwardByHand) {
+  Md w(2, 3);
+  w << 1, 2, 3,
+       -1, 0, 0.5;
+  Vd b(2);
+  b << 0.5, -1;
+  Md x(3, 2);
+  x << 1, 0,
+       -1, 2,
+       2, -2;
+  Md y(2, 2);
+  LinearForward(w, b, x, y);
+  Md expected(2, 2);
+  // Column 0: [1 - 2 + 6 + 0.5, -1 + 0 + 1 - 1]; column 1: [0 + 4 - 6 + 0.5, 0 + 0 - 1 - 1].
+  expected << 5.5, -1.5,
+              -1, -2;
+  EXPECT_TRUE(y.isApprox(expected, 1e-15)) << y;
+}
+
+TEST(Relu, ForwardByHand) {
+  Md x(2, 3);
+  x << -1, 0, 2,
+       3.5, -0.25, 1e-9;
+  Md y(2, 3);
+  ReluForward(x, y);
+  Md expected(2, 3);
+  expected << 0, 0, 2,
+              3.5, 0, 1e-9;
+  EXPECT_EQ(y, expected);
+}
+
+TEST(Softmax, ForwardByHand) {
+  Md x(3, 2);
+  x << 0, 1000,
+       std::log(2.0), 1000,
+       std::log(3.0), -1000;
+  Md y(3, 2);
+  SoftmaxForward(x, y);
+  // exp: 1, 2, 3 -> /6. Second column: huge inputs must not overflow.
+  EXPECT_NEAR(y(0, 0), 1.0 / 6, 1e-15);
+  EXPECT_NEAR(y(1, 0), 2.0 / 6, 1e-15);
+  EXPECT_NEAR(y(2, 0), 3.0 / 6, 1e-15);
+  EXPECT_NEAR(y(0, 1), 0.5, 1e-15);
+  EXPECT_NEAR(y(1, 1), 0.5, 1e-15);
+  EXPECT_NEAR(y(2, 1), 0.0, 1e-15);
+  EXPECT_TRUE(std::isfinite(y(2, 1)));
+}
+
+TEST(Softmax, FloatForwardSurvivesLargeInputs) {
+  Matrix<float> x(2, 1);
+  x << 500.0f, 499.0f;
+  Matrix<float> y(2, 1);
+  SoftmaxForward(x, y);
+  EXPECT_NEAR(y(0, 0), 1.0 / (1.0 + std::exp(-1.0)), 1e-6);
+  EXPECT_NEAR(y(1, 0), std::exp(-1.0) / (1.0 + std::exp(-1.0)), 1e-6);
+}
+
+// Loss L = sum(G .* y) for a fixed G, so dL/dy = G.
+TEST(Linear, BackwardParamsMatchesFiniteDifferences) {
+  Md w = RandomMatrix(3, 4, 1), x = RandomMatrix(4, 5, 2), g = RandomMatrix(3, 5, 3);
+  Vd b = RandomMatrix(3, 1, 4);
+  auto loss = [&] {
+    Md y(3, 5);
+    LinearForward(w, b, x, y);
+    return (g.array() * y.array()).sum();
+  };
+  Md dw = Md::Zero(3, 4);
+  Vd db = Vd::Zero(3);
+  LinearBackwardParams(g, x, dw, db);
+  EXPECT_TRUE(GradientsMatch(Flat(dw), NumericGradient(loss, w.data(), w.size())));
+  EXPECT_TRUE(GradientsMatch(db, NumericGradient(loss, b.data(), b.size())));
+}
+
+TEST(Linear, BackwardParamsAccumulates) {
+  Md x = RandomMatrix(2, 3, 5), g = RandomMatrix(2, 3, 6);
+  Md dw = Md::Constant(2, 2, 1.0);
+  Vd db = Vd::Constant(2, -1.0);
+  LinearBackwardParams(g, x, dw, db);
+  LinearBackwardParams(g, x, dw, db);
+  const Md expected_dw = Md::Constant(2, 2, 1.0) + 2 * g * x.transpose();
+  const Vd expected_db = Vd::Constant(2, -1.0) + 2 * g.rowwise().sum();
+  EXPECT_TRUE(dw.isApprox(expected_dw, 1e-14));
+  EXPECT_TRUE(db.isApprox(expected_db, 1e-14));
+}
+
+TEST(Linear, BackwardInputMatchesFiniteDifferences) {
+  Md w = RandomMatrix(3, 4, 7), x = RandomMatrix(4, 2, 8), g = RandomMatrix(3, 2, 9);
+  Vd b = RandomMatrix(3, 1, 10);
+  auto loss = [&] {
+    Md y(3, 2);
+    LinearForward(w, b, x, y);
+    return (g.array() * y.array()).sum();
+  };
+  Md dx(4, 2);
+  LinearBackwardInput(w, g, dx);
+  EXPECT_TRUE(GradientsMatch(Flat(dx), NumericGradient(loss, x.data(), x.size())));
+}
+
+TEST(Relu, BackwardMatchesFiniteDifferencesAwayFromTheKink) {
+  Md x(2, 3);
+  x << -1.5, 0.7, 2.0,
+       0.3, -0.2, -3.0;  // No entry within eps of 0.
+  Md g = RandomMatrix(2, 3, 11);
+  auto loss = [&] {
+    Md y(2, 3);
+    ReluForward(x, y);
+    return (g.array() * y.array()).sum();
+  };
+  Md y(2, 3);
+  ReluForward(x, y);
+  Md dx(2, 3);
+  ReluBackward(y, g, dx);
+  EXPECT_TRUE(GradientsMatch(Flat(dx), NumericGradient(loss, x.data(), x.size())));
+  // By hand: the gradient passes where x > 0 and is 0 elsewhere.
+  EXPECT_EQ(dx(0, 0), 0.0);
+  EXPECT_EQ(dx(0, 1), g(0, 1));
+  EXPECT_EQ(dx(1, 2), 0.0);
+}
+
+TEST(Relu, BackwardInPlace) {
+  Md y(1, 3);
+  y << 0, 1, 2;
+  Md d(1, 3);
+  d << 5, 6, 7;
+  ReluBackward(y, d, d);
+  Md expected(1, 3);
+  expected << 0, 6, 7;
+  EXPECT_EQ(d, expected);
+}
+
+TEST(Softmax, BackwardMatchesFiniteDifferences) {
+  Md x = 2.0 * RandomMatrix(4, 3, 12), g = RandomMatrix(4, 3, 13);
+  auto loss = [&] {
+    Md y(4, 3);
+    SoftmaxForward(x, y);
+    return (g.array() * y.array()).sum();
+  };
+  Md y(4, 3);
+  SoftmaxForward(x, y);
+  Md dx(4, 3);
+  SoftmaxBackward(y, g, dx);
+  EXPECT_TRUE(GradientsMatch(Flat(dx), NumericGradient(loss, x.data(), x.size())));
+}
+
+TEST(Softmax, BackwardOfAConstantUpstreamIsZero) {
+  // Softmax outputs sum to 1, so a uniform upstream gradient has no effect.
+  Md x = RandomMatrix(3, 2, 14);
+  Md y(3, 2);
+  SoftmaxForward(x, y);
+  Md dx(3, 2);
+  SoftmaxBackward(y, Md::Constant(3, 2, 4.0), dx);
+  EXPECT_LT(dx.cwiseAbs().maxCoeff(), 1e-14);
+}
+
+}  // namespace
+}  // namespace imbue::nn
