@@ -3,5 +3,7 @@
 # e.g. scripts/build.sh -DIMBUE_NATIVE=ON
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release "$@" > /dev/null
+# -march=native: this script builds on the machine that runs the result. The CMake
+# default stays portable (IMBUE_NATIVE=OFF) for binaries meant to travel.
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DIMBUE_NATIVE=ON -DIMBUE_BUILD_BENCHMARKS=ON "$@" > /dev/null
 cmake --build build -j "$(nproc)"

@@ -3,7 +3,8 @@
 # observation mode, 3 seeds for one agent and 2 for two, 1000 evaluation
 # episodes each, then the ablations that justify each change in the tuned
 # presets. Runs land in runs/study/; finished runs are reused when re-run.
-# Arguments select parts: single, dual, ablations (default: all three).
+# Arguments select parts: single, dual (or dual-exact and dual-tuned, to run
+# the two halves side by side), ablations (default: single dual ablations).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -x build/imbue ] || scripts/build.sh
@@ -17,8 +18,11 @@ for part in $parts; do
           study --seeds 1 2 3 --variant "$preset-$mode=configs/$preset.toml env.observation=$mode"
         done
       done ;;
-    dual)
-      for preset in paper-exact-dual paper-dual; do
+    dual|dual-exact|dual-tuned)
+      presets="paper-exact-dual paper-dual"
+      [ "$part" = dual-exact ] && presets=paper-exact-dual
+      [ "$part" = dual-tuned ] && presets=paper-dual
+      for preset in $presets; do
         for mode in displacement heading full; do
           study --seeds 1 2 --variant "$preset-$mode=configs/$preset.toml env.observation=$mode"
         done
@@ -32,6 +36,6 @@ for part in $parts; do
         --variant "undo-lr-actor=configs/paper-single.toml algo.actor_lr=0.04" \
         --variant "per-state-l2=configs/paper-single.toml algo.regularizer=per_state_l2" \
         --variant "lambda0=configs/paper-single.toml algo.lambda=0" ;;
-    *) echo "unknown part '$part' (single, dual, ablations)" >&2; exit 2 ;;
+    *) echo "unknown part '$part' (single, dual, dual-exact, dual-tuned, ablations)" >&2; exit 2 ;;
   esac
 done

@@ -3,7 +3,10 @@
 
 Each variant is a preset plus --set overrides; every (variant, seed) pair is
 trained into RUNS/<variant>-seed<seed>, evaluated on --episodes episodes, and
-one Markdown row per run is appended to the table printed at the end (and to
+one Markdown row per run (success, forbidden actions among all actions,
+share of episodes at the constrained optimum, mean steps / optimum per agent,
+then final training and testing return and the training compute time:
+rollout + update seconds) is appended to the table printed at the end (and to
 --table FILE). Runs whose directory already holds evaluation.json are reused,
 so an interrupted study resumes where it stopped.
 
@@ -59,7 +62,7 @@ def row(name, seed, evaluation, summary):
                      f"{100 * a['optimal_fraction']:.1f}% | {a['mean_optimality_ratio']:.3f}")
     return (f"| {name} | {seed} | {summary['observation']} | " + " | ".join(cells) +
             f" | {summary['final_train_return']:.1f} | {summary['final_test_return']:.1f} | "
-            f"{summary['wall_seconds']:.0f} s |")
+            f"{summary['rollout_seconds'] + summary['update_seconds']:.0f} s |")
 
 
 def main():
