@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Configures and builds imbue in build/ (Release). Extra arguments go to cmake,
-# e.g. scripts/build.sh -DIMBUE_NATIVE=ON
+# e.g. scripts/build.sh -DIMBUE_NATIVE=OFF for a portable binary
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # -march=native: this script builds on the machine that runs the result. The CMake

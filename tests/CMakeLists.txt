@@ -28,3 +28,11 @@ target_compile_definitions(imbue_tests PRIVATE
   IMBUE_CLI_PATH="$<TARGET_FILE:imbue_cli>"
   IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(imbue_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# Its own binary: it interposes the C allocator to count heap allocations.
+if(NOT IMBUE_SANITIZE)
+  add_executable(imbue_allocation_test allocation_test.cc)
+  target_link_libraries(imbue_allocation_test PRIVATE imbue GTest::gtest_main)
+  target_compile_definitions(imbue_allocation_test PRIVATE IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(imbue_allocation_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()

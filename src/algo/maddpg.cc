@@ -5,6 +5,22 @@
 #include <fmt/format.h>
 
 namespace imbue {
+namespace {
+
+// Runs f(0..n-1), on `threads` OpenMP threads when there is more than one of
+// each. The serial path never enters a parallel region: even one whose if()
+// clause is false costs libgomp a heap allocation.
+template <class F>
+void ForEachAgent(int n, int threads, F&& f) {
+  if (threads > 1 && n > 1) {
+#pragma omp parallel for num_threads(threads) schedule(static)
+    for (int i = 0; i < n; ++i) f(i);
+  } else {
+    for (int i = 0; i < n; ++i) f(i);
+  }
+}
+
+}  // namespace
 
 const char* RegularizerKindName(RegularizerKind kind) {
   switch (kind) {
@@ -104,8 +120,7 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
   // agents' actor steps see: once per batch for all agents. Agent i's own rows
   // are overwritten by mu_i(o_i) in its actor step, so one agent needs none.
   const bool current_actions = config_.other_actions == OtherActions::kCurrentPolicies && n > 1;
-#pragma omp parallel for num_threads(config_.agent_threads) schedule(static) if (config_.agent_threads > 1 && n > 1)
-  for (int j = 0; j < n; ++j) {
+  ForEachAgent(n, config_.agent_threads, [&](int j) {
     AgentWorkspace& w = workspaces_[j];
     agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
                                   w.actions, w.scratch_a, w.scratch_b);
@@ -115,12 +130,11 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
                              w.scratch_a, w.scratch_b);
       actor_input_.middleRows(obs_rows + j * m, m) = w.actions;
     }
-  }
+  });
 
   // Each agent's step touches only its own networks and workspace, so the agents
   // can run in parallel with results identical to running them in order.
-#pragma omp parallel for num_threads(config_.agent_threads) schedule(static) if (config_.agent_threads > 1 && n > 1)
-  for (int i = 0; i < n; ++i) UpdateAgent(i, batch, stats[i]);
+  ForEachAgent(n, config_.agent_threads, [&](int i) { UpdateAgent(i, batch, stats[i]); });
 }
 
 void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat) {

@@ -48,7 +48,7 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
   std::vector<double> total, rollout, update;
   for (int it = 0; it < warmup_iterations + iterations; ++it) {
     const auto start = std::chrono::steady_clock::now();
-    const IterationMetrics m = trainer.RunIteration();
+    const IterationMetrics& m = trainer.RunIteration();
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (it < warmup_iterations) continue;
     total.push_back(seconds);

@@ -108,7 +108,7 @@ bool TrainToDirectory(const RunConfig& config, const std::string& run_dir, const
   std::vector<double> train_returns;
   int64_t env_steps = 0;
   for (int it = 0; it < config.train.iterations; ++it) {
-    const IterationMetrics m = trainer.RunIteration();
+    const IterationMetrics& m = trainer.RunIteration();
     if (m.test_return) last_test = *m.test_return;
     rollout_seconds += m.rollout_seconds;
     update_seconds += m.update_seconds;

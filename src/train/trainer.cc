@@ -47,10 +47,12 @@ Trainer::Trainer(const RunConfig& config)
   Eigen::setNbThreads(config.train.threads);
 }
 
-IterationMetrics Trainer::RunIteration() {
+const IterationMetrics& Trainer::RunIteration() {
   const int n = config_.env.num_agents;
-  IterationMetrics metrics;
+  IterationMetrics& metrics = metrics_;
   metrics.iteration = ++iteration_;
+  metrics.episodes_ended = 0;
+  metrics.test_return.reset();
   const double sigma = NoiseScale(config_.explore, iteration_ - 1, config_.train.iterations);
 
   const auto rollout_start = std::chrono::steady_clock::now();
@@ -84,7 +86,11 @@ IterationMetrics Trainer::RunIteration() {
   metrics.rollout_seconds = SecondsSince(rollout_start);
 
   const auto update_start = std::chrono::steady_clock::now();
-  metrics.agents.assign(n, AgentUpdateStats{0, 0, 0, Eigen::VectorXf::Zero(kNumActions)});
+  metrics.agents.resize(n);
+  for (AgentUpdateStats& stats : metrics.agents) {
+    stats.critic_loss = stats.actor_loss = stats.regularizer_loss = 0;
+    stats.mean_action.setZero(kNumActions);
+  }
   int updates = 0;
   if (replay_.size() >= config_.algo.batch_size) {
     for (int u = 0; u < config_.train.updates_per_iteration; ++u) {

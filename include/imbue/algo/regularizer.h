@@ -26,6 +26,10 @@ enum class RegularizerKind {
 const char* RegularizerKindName(RegularizerKind kind);
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind);
 
+// The regularizers keep their per-action temporaries on the stack: no heap
+// allocation inside a training iteration.
+inline constexpr int kMaxActions = 16;
+
 // Smallest probability fed to the logarithm: a softmax output can underflow to 0.
 inline constexpr double kMinProbability = 1e-30;
 
@@ -35,30 +39,32 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
                      S kl_floor, nn::Matrix<S>* gradient) {
   const Eigen::Index actions = mu.rows();
   const Eigen::Index batch = mu.cols();
+  eigen_assert(actions <= kMaxActions);
   const S inv_m = S(1) / static_cast<S>(actions);
   const S inv_b = S(1) / static_cast<S>(batch);
   if (gradient != nullptr) gradient->resize(actions, batch);
   switch (kind) {
     case RegularizerKind::kBatchMeanL2: {
       // L = (1/M) sum_j (mbar_j - p_j)^2;  dL/dmu_jb = (2/(M B)) (mbar_j - p_j)
-      const nn::Vector<S> diff = mu.rowwise().mean() - prior;
+      // At most kMaxActions rows, so the temporary lives on the stack.
+      const Eigen::Matrix<S, Eigen::Dynamic, 1, 0, kMaxActions, 1> diff = mu.rowwise().mean() - prior;
       if (gradient != nullptr) gradient->colwise() = (S(2) * inv_m * inv_b) * diff;
       return inv_m * diff.squaredNorm();
     }
     case RegularizerKind::kPerStateL2: {
       // L = (1/(M B)) sum_jb (mu_jb - p_j)^2;  dL/dmu_jb = (2/(M B)) (mu_jb - p_j)
-      const nn::Matrix<S> diff = mu.colwise() - prior;
-      if (gradient != nullptr) *gradient = (S(2) * inv_m * inv_b) * diff;
-      return inv_m * inv_b * diff.squaredNorm();
+      if (gradient != nullptr) *gradient = (S(2) * inv_m * inv_b) * (mu.colwise() - prior);
+      return inv_m * inv_b * (mu.colwise() - prior).squaredNorm();
     }
     case RegularizerKind::kPerStateKl: {
       // L = (1/B) sum_jb mu_jb log(mu_jb / q_j);  dL/dmu_jb = (1/B)(log(mu_jb / q_j) + 1)
-      const nn::Vector<S> log_q = prior.cwiseMax(kl_floor).array().log().matrix();
+      S log_q[kMaxActions];
+      for (Eigen::Index j = 0; j < actions; ++j) log_q[j] = std::log(std::max(prior(j), kl_floor));
       S penalty = 0;
       for (Eigen::Index b = 0; b < batch; ++b) {
         for (Eigen::Index j = 0; j < actions; ++j) {
           const S p = std::max(mu(j, b), static_cast<S>(kMinProbability));
-          const S log_ratio = std::log(p) - log_q(j);
+          const S log_ratio = std::log(p) - log_q[j];
           penalty += mu(j, b) * log_ratio;
           if (gradient != nullptr) (*gradient)(j, b) = inv_b * (log_ratio + S(1));
         }

@@ -58,7 +58,7 @@ class BasicMlp {
       }
     }
     activations_.resize(layers_.size() + 1);
-    deltas_.resize(2);
+    deltas_.resize(layers_.size());
   }
 
   const MlpShape& shape() const { return shape_; }
@@ -117,27 +117,27 @@ class BasicMlp {
   // given, receives dLoss/dx [input, B]. An actor update needs only d_input of the
   // critic, so the critic's weight gradients are skipped there.
   void Backward(const MatrixS& d_output, bool accumulate_parameter_gradients, MatrixS* d_input) {
-    MatrixS* delta = &deltas_[0];
-    MatrixS* next = &deltas_[1];
+    // deltas_[k] holds dLoss/d(pre-activation of layer k) [out_k, B]: one buffer
+    // per layer keeps every shape fixed, so repeated calls allocate nothing.
+    MatrixS& top = deltas_[num_layers() - 1];
     if (shape_.output_activation == OutputActivation::kSoftmax) {
-      delta->resize(d_output.rows(), d_output.cols());
-      SoftmaxBackward(activations_.back(), d_output, *delta);
+      top.resize(d_output.rows(), d_output.cols());
+      SoftmaxBackward(activations_.back(), d_output, top);
     } else {
-      *delta = d_output;
+      top = d_output;
     }
     for (int k = num_layers() - 1; k >= 0; --k) {
-      // delta holds dLoss/d(pre-activation of layer k).
       if (accumulate_parameter_gradients) {
-        LinearBackwardParams(*delta, activations_[k], weight_gradients(k), bias_gradients(k));
+        LinearBackwardParams(deltas_[k], activations_[k], weight_gradients(k), bias_gradients(k));
       }
       if (k == 0) {
-        if (d_input != nullptr) LinearBackwardInput(weights(0), *delta, *d_input);
+        if (d_input != nullptr) LinearBackwardInput(weights(0), deltas_[0], *d_input);
         break;
       }
-      next->resize(layers_[k].in, delta->cols());
-      LinearBackwardInput(weights(k), *delta, *next);
-      ReluBackward(activations_[k], *next, *next);
-      std::swap(delta, next);
+      MatrixS& below = deltas_[k - 1];
+      below.resize(layers_[k].in, deltas_[k].cols());
+      LinearBackwardInput(weights(k), deltas_[k], below);
+      ReluBackward(activations_[k], below, below);
     }
   }
 
@@ -163,7 +163,7 @@ class BasicMlp {
   VectorS parameters_;
   VectorS gradients_;
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
-  std::vector<MatrixS> deltas_;       // Two ping-pong buffers for Backward.
+  std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
 };
 
 using Mlp = BasicMlp<float>;

@@ -41,8 +41,9 @@ class Trainer {
  public:
   explicit Trainer(const RunConfig& config);
 
-  // Runs one iteration and returns what it measured.
-  IterationMetrics RunIteration();
+  // Runs one iteration and returns what it measured; the reference stays valid
+  // until the next call (reused, so that an iteration allocates nothing).
+  const IterationMetrics& RunIteration();
 
   // Mean summed return of the deterministic policy over `episodes` fresh episodes
   // drawn from the testing stream.
@@ -71,6 +72,7 @@ class Trainer {
   std::vector<int> executed_;
   ReplayBatch batch_;
   std::vector<AgentUpdateStats> update_stats_;
+  IterationMetrics metrics_;
 };
 
 }  // namespace imbue

@@ -1,0 +1,110 @@
+// No heap allocation inside a training iteration once training has started.
+//
+// This executable interposes the C allocator (malloc, calloc, realloc and the
+// aligned variants that Eigen and libstdc++ reach) and counts calls while a
+// flag is up; it is its own binary so the interposition touches no other test,
+// and sanitizer builds, which interpose the allocator themselves, skip it.
+
+#include <atomic>
+#include <cstddef>
+#include <cstdlib>
+
+#include <gtest/gtest.h>
+
+#include "imbue/config/config.h"
+#include "imbue/train/trainer.h"
+
+extern "C" {
+void* __libc_malloc(size_t size);
+void* __libc_calloc(size_t count, size_t size);
+void* __libc_realloc(void* pointer, size_t size);
+void* __libc_memalign(size_t alignment, size_t size);
+}
+
+namespace {
+std::atomic<bool> counting{false};
+std::atomic<long> allocations{0};
+void Count() {
+  if (counting.load(std::memory_order_relaxed)) allocations.fetch_add(1, std::memory_order_relaxed);
+}
+}  // namespace
+
+extern "C" {
+void* malloc(size_t size) {
+  Count();
+  return __libc_malloc(size);
+}
+void* calloc(size_t count, size_t size) {
+  Count();
+  return __libc_calloc(count, size);
+}
+void* realloc(void* pointer, size_t size) {
+  Count();
+  return __libc_realloc(pointer, size);
+}
+void* memalign(size_t alignment, size_t size) {
+  Count();
+  return __libc_memalign(alignment, size);
+}
+void* aligned_alloc(size_t alignment, size_t size) {
+  Count();
+  return __libc_memalign(alignment, size);
+}
+int posix_memalign(void** out, size_t alignment, size_t size) {
+  Count();
+  *out = __libc_memalign(alignment, size);
+  return *out == nullptr ? 12 /* ENOMEM */ : 0;
+}
+}
+
+namespace imbue {
+namespace {
+
+long AllocationsDuring(Trainer& trainer, int iterations) {
+  allocations = 0;
+  counting = true;
+  for (int it = 0; it < iterations; ++it) trainer.RunIteration();
+  counting = false;
+  return allocations.load();
+}
+
+RunConfig Preset(const std::string& name, std::vector<ConfigOverride> overrides) {
+  overrides.push_back({"train.iterations", "40"});
+  ConfigResult loaded = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/" + name + ".toml", overrides);
+  EXPECT_TRUE(loaded.config) << loaded.error;
+  return *loaded.config;
+}
+
+TEST(Allocation, CounterSeesAllocations) {
+  allocations = 0;
+  counting = true;
+  void* p = std::malloc(64);
+  Eigen::MatrixXf m(50, 50);
+  counting = false;
+  std::free(p);
+  EXPECT_GE(allocations.load(), 2);
+}
+
+// Each preset's shapes and every regularizer kind, with tests of the testing
+// return inside the counted iterations (test_interval 1).
+TEST(Allocation, NoHeapAllocationInsideAnIteration) {
+  for (const std::string regularizer : {"batch_mean_l2", "per_state_l2", "per_state_kl"}) {
+    for (const std::string preset : {"paper-single", "paper-dual"}) {
+      Trainer trainer(Preset(preset, {{"algo.regularizer", regularizer},
+                                      {"algo.hidden_width", "64"},
+                                      {"train.test_interval", "1"}}));
+      // Warm-up: the first iterations size every buffer and fill the replay.
+      AllocationsDuring(trainer, 12);
+      EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << preset << ", " << regularizer;
+    }
+  }
+}
+
+TEST(Allocation, NoHeapAllocationWithAgentsInParallel) {
+  Trainer trainer(Preset("paper-dual", {{"algo.hidden_width", "64"}, {"train.agent_threads", "2"}}));
+  AllocationsDuring(trainer, 12);
+  EXPECT_EQ(AllocationsDuring(trainer, 20), 0);
+}
+
+}  // namespace
+}  // namespace imbue
