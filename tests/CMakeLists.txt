@@ -21,7 +21,7 @@ add_executable(imbue_tests
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)
-target_compile_options(imbue_tests PRIVATE -Wall -Wextra)
+target_compile_options(imbue_tests PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
 # The CLI tests run the real binary.
 add_dependencies(imbue_tests imbue_cli)
 target_compile_definitions(imbue_tests PRIVATE

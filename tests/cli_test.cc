@@ -480,3 +480,64 @@ TEST_F(CliTrained, CheckpointOfAnotherArchitectureIsRejected) {
 
 }  // namespace
 }  // namespace imbue
+
+namespace imbue {
+namespace {
+
+// --render prints every episode as frames: one after the reset and one per step.
+TEST_F(CliTrained, RenderPrintsOneFramePerStepOfEachEpisode) {
+  const CliResult r = RunCli({"eval", run_dir_, "--episodes", "3", "--seed", "5", "--render", "--json",
+                              "--trajectories", *dir_ / "render.jsonl"},
+                             *dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<int> frames(3, 0);
+  size_t at = 0;
+  while ((at = r.err.find("episode ", at)) != std::string::npos) {
+    const int episode = std::stoi(r.err.substr(at + 8));
+    ASSERT_GE(episode, 0);
+    ASSERT_LT(episode, 3);
+    ++frames[episode];
+    at += 8;
+  }
+  std::ifstream lines(*dir_ / "render.jsonl");
+  std::string line;
+  for (int episode = 0; std::getline(lines, line); ++episode) {
+    EXPECT_EQ(frames[episode], json::parse(line)["steps"].get<int>() + 1) << "episode " << episode;
+  }
+  // The start pose: heading north, drawn as '^' with the agent's index.
+  EXPECT_NE(r.err.find("^0"), std::string::npos);
+  EXPECT_NE(r.err.find("[0]"), std::string::npos);
+}
+
+TEST(Cli, OracleCountsReturnOptimalDetoursOfTheReward) {
+  TempDir dir;
+  WriteAll(dir / "distance.toml", kGoodConfig);
+  const CliResult distance = RunCli({"oracle", dir / "distance.toml"}, dir);
+  ASSERT_EQ(distance.exit_code, 0) << distance.err;
+  EXPECT_NE(distance.out.find("not the shortest for 11 of 35"), std::string::npos) << distance.out;
+  const CliResult step = RunCli({"oracle", dir / "distance.toml", "--set", "env.reward=step"}, dir);
+  ASSERT_EQ(step.exit_code, 0) << step.err;
+  EXPECT_NE(step.out.find("not the shortest for 0 of 35"), std::string::npos) << step.out;
+  EXPECT_EQ(RunCli({"oracle", dir / "distance.toml", "--set", "env.reward=stepp"}, dir).exit_code, 2);
+}
+
+TEST(Cli, BenchReportsEveryPhase) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const CliResult r = RunCli({"bench", dir / "good.toml", "--iterations", "3", "--warmup", "1"}, dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* column : {"s/iter", "rollout", "update", "env steps/s", "GFLOP/s", "ceiling", "cli-test"}) {
+    EXPECT_NE(r.out.find(column), std::string::npos) << column << " in\n" << r.out;
+  }
+}
+
+TEST(Cli, PlotOfADirectoryWithoutItsFilesFailsNamingTheFile) {
+  TempDir dir;
+  fs::create_directories(dir / "empty");
+  const CliResult r = RunCli({"plot", dir / "empty"}, dir);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("metrics.csv"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace imbue
