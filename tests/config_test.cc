@@ -448,3 +448,29 @@ TEST(EditDistance, ByHand) {
 
 }  // namespace
 }  // namespace imbue
+
+namespace imbue {
+namespace {
+
+TEST(ConfigName, RejectsSlashesAndControlCharacters) {
+  for (const std::string name : {"a/b", "tab\\there", ""}) {
+    const ConfigResult r = ParseRunConfig("name = \"" + name + "\"\n[[agents]]\nprior = [0.0, 1.0, 0.0]\n", "n.toml");
+    EXPECT_FALSE(r.config) << name;
+    EXPECT_NE(r.error.find("'name'"), std::string::npos) << r.error;
+  }
+}
+
+TEST(ConfigToml, WritesShortestRoundTripNumbers) {
+  const ConfigResult r = ParseRunConfig("[[agents]]\nprior = [0.0, 0.6, 0.4]\n[algo]\nkl_floor = 1e-10\nlambda = 2\n", "t.toml");
+  ASSERT_TRUE(r.config) << r.error;
+  const std::string text = RunConfigToToml(*r.config);
+  EXPECT_NE(text.find("prior = [0.0, 0.6, 0.4]"), std::string::npos) << text;
+  EXPECT_NE(text.find("lambda = 2.0"), std::string::npos) << text;
+  const ConfigResult back = ParseRunConfig(text, "back.toml");
+  ASSERT_TRUE(back.config) << back.error;
+  EXPECT_EQ(back.config->algo.kl_floor, 1e-10);
+  EXPECT_EQ(back.config->agents[0].prior, r.config->agents[0].prior);
+}
+
+}  // namespace
+}  // namespace imbue

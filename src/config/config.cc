@@ -257,6 +257,13 @@ RunConfig ReadRunConfig(const toml::table& root) {
   RunConfig config;
   TableReader reader(root, "");
   reader.String("name", &config.name);
+  // The name becomes a directory name and a TOML string: printable, no slashes.
+  for (unsigned char c : config.name) {
+    if (c < 0x20 || c == 0x7f || c == '/' || c == '\\') {
+      reader.Fail("name", *root.get("name"), "a name without control characters or slashes");
+    }
+  }
+  if (config.name.empty()) reader.Fail("name", *root.get("name"), "a non-empty name");
   reader.Seed("seed", &config.seed);
   if (const toml::table* env = reader.Table("env")) ReadEnv(*env, config);
   const toml::node* agents = reader.Find("agents");
@@ -400,65 +407,87 @@ ConfigResult LoadRunConfig(const std::string& path, const std::vector<ConfigOver
   return ParseRunConfig(text.str(), path, overrides);
 }
 
-std::string RunConfigToToml(const RunConfig& config) {
-  auto numbers = [](const std::vector<double>& values) {
-    toml::array array;
-    for (double v : values) array.push_back(v);
-    return array;
-  };
-  toml::array agents;
-  for (size_t i = 0; i < config.agents.size(); ++i) {
-    toml::table agent{{"prior", numbers(config.agents[i].prior)}};
-    if (config.agent_sets_lambda.size() > i && config.agent_sets_lambda[i]) {
-      agent.insert("lambda", config.agents[i].lambda);
-    }
-    agents.push_back(std::move(agent));
+namespace {
+
+// A TOML float in its shortest round-trip form ("0.6", not "0.59999999999999998").
+std::string TomlReal(double value) {
+  std::string text = fmt::format("{}", value);
+  if (text.find_first_of(".eEn") == std::string::npos) text += ".0";  // n: inf, nan
+  return text;
+}
+
+std::string TomlString(const std::string& value) {
+  std::string quoted = "\"";
+  for (char c : value) {
+    if (c == '"' || c == '\\') quoted += '\\';
+    quoted += c;
   }
+  return quoted + "\"";
+}
+
+std::string TomlReals(const std::vector<double>& values) {
+  std::string text = "[";
+  for (size_t k = 0; k < values.size(); ++k) text += (k ? ", " : "") + TomlReal(values[k]);
+  return text + "]";
+}
+
+}  // namespace
+
+std::string RunConfigToToml(const RunConfig& config) {
   const EnvConfig& env = config.env;
   const MaddpgConfig& algo = config.algo;
   const ExplorationConfig& explore = config.explore;
   const TrainConfig& train = config.train;
-  toml::table root{
-      {"name", config.name},
-      {"seed", static_cast<int64_t>(config.seed)},
-      {"env", toml::table{{"width", env.width},
-                          {"height", env.height},
-                          {"start", toml::array{env.start.x, env.start.y}},
-                          {"start_heading", env.start_heading},
-                          {"max_steps", env.max_steps},
-                          {"observation", ObservationModeName(env.observation)},
-                          {"reward", RewardKindName(env.reward)}}},
-      {"agents", std::move(agents)},
-      {"algo", toml::table{{"gamma", algo.gamma},
-                           {"tau", algo.tau},
-                           {"lambda", config.default_lambda},
-                           {"regularizer", RegularizerKindName(algo.regularizer)},
-                           {"kl_floor", algo.kl_floor},
-                           {"other_actions", OtherActionsName(algo.other_actions)},
-                           {"hidden_width", algo.hidden_width},
-                           {"hidden_layers", algo.hidden_layers},
-                           {"actor_lr", algo.actor_optimizer.learning_rate},
-                           {"critic_lr", algo.critic_optimizer.learning_rate},
-                           {"batch_size", algo.batch_size},
-                           {"reward_scale", algo.reward_scale}}},
-      {"explore", toml::table{{"kind", ExplorationKindName(explore.kind)},
-                              {"sigma_start", explore.sigma_start},
-                              {"sigma_end", explore.sigma_end},
-                              {"decay_fraction", explore.decay_fraction},
-                              {"temperature", explore.temperature},
-                              {"stored", StoredActionName(explore.stored)}}},
-      {"replay", toml::table{{"capacity", config.replay_capacity}}},
-      {"train", toml::table{{"iterations", train.iterations},
-                            {"steps_per_iteration", train.steps_per_iteration},
-                            {"updates_per_iteration", train.updates_per_iteration},
-                            {"test_interval", train.test_interval},
-                            {"test_episodes", train.test_episodes},
-                            {"threads", train.threads},
-                            {"agent_threads", algo.agent_threads}}},
-  };
-  std::ostringstream out;
-  out << root << "\n";
-  return out.str();
+  std::string out;
+  auto line = [&out](const std::string& key, const std::string& value) { out += key + " = " + value + "\n"; };
+  line("name", TomlString(config.name));
+  line("seed", std::to_string(config.seed));
+  out += "\n[env]\n";
+  line("width", std::to_string(env.width));
+  line("height", std::to_string(env.height));
+  line("start", fmt::format("[{}, {}]", env.start.x, env.start.y));
+  line("start_heading", std::to_string(env.start_heading));
+  line("max_steps", std::to_string(env.max_steps));
+  line("observation", TomlString(ObservationModeName(env.observation)));
+  line("reward", TomlString(RewardKindName(env.reward)));
+  for (size_t i = 0; i < config.agents.size(); ++i) {
+    out += "\n[[agents]]\n";
+    line("prior", TomlReals(config.agents[i].prior));
+    if (config.agent_sets_lambda.size() > i && config.agent_sets_lambda[i]) {
+      line("lambda", TomlReal(config.agents[i].lambda));
+    }
+  }
+  out += "\n[algo]\n";
+  line("gamma", TomlReal(algo.gamma));
+  line("tau", TomlReal(algo.tau));
+  line("lambda", TomlReal(config.default_lambda));
+  line("regularizer", TomlString(RegularizerKindName(algo.regularizer)));
+  line("kl_floor", TomlReal(algo.kl_floor));
+  line("other_actions", TomlString(OtherActionsName(algo.other_actions)));
+  line("hidden_width", std::to_string(algo.hidden_width));
+  line("hidden_layers", std::to_string(algo.hidden_layers));
+  line("actor_lr", TomlReal(algo.actor_optimizer.learning_rate));
+  line("critic_lr", TomlReal(algo.critic_optimizer.learning_rate));
+  line("batch_size", std::to_string(algo.batch_size));
+  line("reward_scale", TomlReal(algo.reward_scale));
+  out += "\n[explore]\n";
+  line("kind", TomlString(ExplorationKindName(explore.kind)));
+  line("sigma_start", TomlReal(explore.sigma_start));
+  line("sigma_end", TomlReal(explore.sigma_end));
+  line("decay_fraction", TomlReal(explore.decay_fraction));
+  line("temperature", TomlReal(explore.temperature));
+  line("stored", TomlString(StoredActionName(explore.stored)));
+  out += "\n[replay]\n";
+  line("capacity", std::to_string(config.replay_capacity));
+  out += "\n[train]\n";
+  line("iterations", std::to_string(train.iterations));
+  line("steps_per_iteration", std::to_string(train.steps_per_iteration));
+  line("updates_per_iteration", std::to_string(train.updates_per_iteration));
+  line("test_interval", std::to_string(train.test_interval));
+  line("test_episodes", std::to_string(train.test_episodes));
+  line("threads", std::to_string(train.threads));
+  line("agent_threads", std::to_string(algo.agent_threads));
+  return out;
 }
 
 }  // namespace imbue
