@@ -92,11 +92,15 @@ std::vector<nn::Mlp*> Maddpg::Networks() {
 
 void Maddpg::Act(const Eigen::MatrixXf& observations, Eigen::MatrixXf& distributions) {
   distributions.resize(num_actions_, num_agents());
-  for (int i = 0; i < num_agents(); ++i) {
-    act_column_ = observations.col(i);
-    agents_[i].actor.Infer(act_column_, act_out_, scratch_a_, scratch_b_);
-    distributions.col(i) = act_out_;
-  }
+  act_workspaces_.resize(num_agents());
+  // Batch-1 inference is bound by reading the weights; the agents' actors are
+  // read side by side when agent threads are allowed.
+  ForEachAgent(num_agents(), config_.agent_threads, [&](int i) {
+    ActWorkspace& w = act_workspaces_[i];
+    w.observation = observations.col(i);
+    agents_[i].actor.Infer(w.observation, w.distribution, w.scratch_a, w.scratch_b);
+    distributions.col(i) = w.distribution;
+  });
 }
 
 void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& stats) {

@@ -67,7 +67,12 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
       static_cast<double>(config.train.updates_per_iteration) *
       static_cast<double>(MaddpgUpdateFlops(trainer.maddpg(), config.algo.batch_size));
   result.update_gflops = result.update_flops_per_iteration / std::max(result.update_seconds, 1e-12) / 1e9;
+  // The ceiling uses every thread the run may use, whichever way it uses them.
+  const int threads = std::max(config.train.threads, config.algo.agent_threads);
+  Eigen::setNbThreads(threads);
   result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9);
+  result.ceiling_threads = threads;
+  Eigen::setNbThreads(config.train.threads);
   result.projected_run_seconds = result.seconds_per_iteration * config.train.iterations;
   return result;
 }
@@ -82,7 +87,8 @@ std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& resul
                        r.update_gflops, r.ceiling_gflops, 100.0 * r.update_gflops / std::max(r.ceiling_gflops, 1e-9),
                        r.projected_run_seconds);
   }
-  out += "medians over the timed iterations; 'ceiling' is a bare W[w,w] x X[w,256] product in the same process, "
+  out += "medians over the timed iterations; 'ceiling' is a bare W[w,w] x X[w,256] product in the same process "
+         "on all the threads the run may use, "
          "'share' the update's fraction of it; 'full run' = s/iter x the config's iterations\n";
   return out;
 }

@@ -110,8 +110,12 @@ class Maddpg {
   Eigen::MatrixXf critic_input_;       // [N*obs + N*M, B]: o, a from the batch.
   Eigen::MatrixXf next_critic_input_;  // [N*obs + N*M, B]: o', mu'(o').
   Eigen::MatrixXf actor_input_;        // [N*obs + N*M, B]: o, the agents' actions for the actor steps.
-  Eigen::MatrixXf scratch_a_, scratch_b_;
-  Eigen::MatrixXf act_column_, act_out_;
+  struct ActWorkspace {
+    Eigen::MatrixXf observation;   // [obs, 1]
+    Eigen::MatrixXf distribution;  // [M, 1]
+    Eigen::MatrixXf scratch_a, scratch_b;
+  };
+  std::vector<ActWorkspace> act_workspaces_;
 };
 
 }  // namespace imbue

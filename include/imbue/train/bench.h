@@ -22,6 +22,7 @@ struct TrainingBenchmark {
   double update_flops_per_iteration = 0;  // Counted from the layer shapes.
   double update_gflops = 0;            // update_flops_per_iteration / update_seconds.
   double ceiling_gflops = 0;           // Bare W [w, w] x X [w, B] product, median.
+  int ceiling_threads = 1;             // Eigen threads of that product: all the run may use.
   double projected_run_seconds = 0;    // seconds_per_iteration x the config's iterations.
 };
 
