@@ -144,3 +144,21 @@ TEST(RunSeeds, StreamsAreDistinctAndSeeded) {
 
 }  // namespace
 }  // namespace imbue
+
+namespace imbue {
+namespace {
+
+// Agents updated side by side touch disjoint networks and workspaces, so the
+// thread count cannot change a single bit.
+TEST(Determinism, AgentThreadsGiveTheSameRunAsOneThread) {
+  RunConfig serial = SmallConfig(7, 2);
+  RunConfig parallel = serial;
+  parallel.algo.agent_threads = 2;
+  Trainer a(serial), b(parallel);
+  for (int it = 0; it < serial.train.iterations; ++it) ExpectSameMetrics(a.RunIteration(), b.RunIteration());
+  const auto pa = Parameters(a), pb = Parameters(b);
+  for (size_t k = 0; k < pa.size(); ++k) EXPECT_TRUE(SameFloats(pa[k], pb[k])) << "network " << k;
+}
+
+}  // namespace
+}  // namespace imbue
