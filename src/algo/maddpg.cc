@@ -1,5 +1,6 @@
 #include "imbue/algo/maddpg.h"
 
+#include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -155,9 +156,18 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat
   agent.target_critic.Infer(next_critic_input_, w.target_q, w.scratch_a, w.scratch_b);
   w.td_target = reward_scale * batch.rewards.row(i) +
                 gamma * ((1.0f - batch.next_arrived.row(i).array()) * w.target_q.array()).matrix();
+  // The divergence guard: the first non-finite loss, gradient or parameter is named.
+  stat.divergence.clear();
+  auto guard = [&](bool finite, const char* what) {
+    if (!finite && stat.divergence.empty()) stat.divergence = fmt::format("agent {} {}", i, what);
+  };
   agent.critic.ZeroGradients();
   stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, w.td_target, w.loss);
+  guard(std::isfinite(stat.critic_loss), "critic loss");
+  guard(agent.critic.gradients().allFinite(), "critic gradient");
+  nn::ClipGradientNorm(agent.critic.gradients(), config_.gradient_clip);
   agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
+  guard(agent.critic.parameters().allFinite(), "critic parameters");
 
   // Eq. (multi_agent): minimize -Q_i(o, a_1, .., mu_i(o_i), .., a_N) + lambda_i R(mu_i).
   agent.actor.ZeroGradients();
@@ -168,7 +178,11 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat
   stat.mean_action = agent.actor.output().rowwise().mean();
   stat.actor_loss = actor_loss.total;
   stat.regularizer_loss = actor_loss.penalty;
+  guard(std::isfinite(actor_loss.total), "actor loss");
+  guard(agent.actor.gradients().allFinite(), "actor gradient");
+  nn::ClipGradientNorm(agent.actor.gradients(), config_.gradient_clip);
   agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
+  guard(agent.actor.parameters().allFinite(), "actor parameters");
 
   nn::SoftUpdate(agent.actor, tau, agent.target_actor);
   nn::SoftUpdate(agent.critic, tau, agent.target_critic);

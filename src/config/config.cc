@@ -225,6 +225,7 @@ void ReadAlgo(const toml::table& table, RunConfig& config) {
   reader.Real("critic_lr", &algo.critic_optimizer.learning_rate, 0.0, 1e6, /*open_min=*/true);
   reader.Int("batch_size", &algo.batch_size, 1, 1 << 24);
   reader.Real("reward_scale", &algo.reward_scale, 0.0, 1e6, /*open_min=*/true);
+  reader.Real("gradient_clip", &algo.gradient_clip, 0.0, 1e12);
   reader.RejectUnknownKeys();
 }
 
@@ -249,6 +250,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("test_interval", &train.test_interval, 1, 100000000);
   reader.Int("test_episodes", &train.test_episodes, 0, 1 << 20);
   reader.Int("threads", &train.threads, 1, 256);
+  reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.RejectUnknownKeys();
 }
@@ -470,6 +472,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("critic_lr", TomlReal(algo.critic_optimizer.learning_rate));
   line("batch_size", std::to_string(algo.batch_size));
   line("reward_scale", TomlReal(algo.reward_scale));
+  line("gradient_clip", TomlReal(algo.gradient_clip));
   out += "\n[explore]\n";
   line("kind", TomlString(ExplorationKindName(explore.kind)));
   line("sigma_start", TomlReal(explore.sigma_start));
@@ -485,6 +488,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("updates_per_iteration", std::to_string(train.updates_per_iteration));
   line("test_interval", std::to_string(train.test_interval));
   line("test_episodes", std::to_string(train.test_episodes));
+  line("checkpoint_interval", std::to_string(train.checkpoint_interval));
   line("threads", std::to_string(train.threads));
   line("agent_threads", std::to_string(algo.agent_threads));
   return out;

@@ -107,6 +107,7 @@ bool TrainToDirectory(const RunConfig& config, const std::string& run_dir, const
   double rollout_seconds = 0, update_seconds = 0;
   std::vector<double> train_returns;
   int64_t env_steps = 0;
+  int last_checkpoint = 0;  // Iteration of the last checkpoint written, 0 if none.
   for (int it = 0; it < config.train.iterations; ++it) {
     const IterationMetrics& m = trainer.RunIteration();
     if (m.test_return) last_test = *m.test_return;
@@ -115,7 +116,25 @@ bool TrainToDirectory(const RunConfig& config, const std::string& run_dir, const
     env_steps = m.env_steps;
     train_returns.push_back(m.train_return);
     metrics << MetricsRow(m) << "\n";
+    if (!m.divergence.empty()) {
+      metrics.flush();
+      // Nothing is written after this point: checkpoint.bin, if any, stays the last good model.
+      const std::string last_good =
+          last_checkpoint > 0 ? fmt::format("the last good checkpoint is {} (iteration {})",
+                                            (dir / "checkpoint.bin").string(), last_checkpoint)
+                              : "no checkpoint was written before it (see train.checkpoint_interval)";
+      *error = fmt::format(
+          "training diverged at iteration {}: a NaN or infinity in the {}; {}. Lower the learning rates or set "
+          "algo.gradient_clip",
+          m.iteration, m.divergence, last_good);
+      return false;
+    }
     progress.Update(m, last_test);
+    const int interval = config.train.checkpoint_interval;
+    if (interval > 0 && m.iteration % interval == 0 && m.iteration < config.train.iterations) {
+      if (!SaveCheckpoint((dir / "checkpoint.bin").string(), trainer.maddpg(), error)) return false;
+      last_checkpoint = m.iteration;
+    }
   }
   metrics.flush();
   if (!metrics) {

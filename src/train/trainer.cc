@@ -92,10 +92,14 @@ const IterationMetrics& Trainer::RunIteration() {
     stats.mean_action.setZero(kNumActions);
   }
   int updates = 0;
+  metrics.divergence.clear();
   if (replay_.size() >= config_.algo.batch_size) {
-    for (int u = 0; u < config_.train.updates_per_iteration; ++u) {
+    for (int u = 0; u < config_.train.updates_per_iteration && metrics.divergence.empty(); ++u) {
       replay_.Sample(config_.algo.batch_size, sample_rng_, &batch_);
       maddpg_.Update(batch_, update_stats_);
+      for (const AgentUpdateStats& stats : update_stats_) {
+        if (metrics.divergence.empty() && !stats.divergence.empty()) metrics.divergence = stats.divergence;
+      }
       for (int i = 0; i < n; ++i) {
         metrics.agents[i].critic_loss += update_stats_[i].critic_loss;
         metrics.agents[i].actor_loss += update_stats_[i].actor_loss;
@@ -115,7 +119,7 @@ const IterationMetrics& Trainer::RunIteration() {
   }
   metrics.update_seconds = SecondsSince(update_start);
 
-  if (config_.train.test_episodes > 0 &&
+  if (metrics.divergence.empty() && config_.train.test_episodes > 0 &&
       (iteration_ % config_.train.test_interval == 0 || iteration_ == config_.train.iterations)) {
     metrics.test_return = TestReturn(config_.train.test_episodes);
   }

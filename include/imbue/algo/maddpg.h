@@ -43,6 +43,7 @@ struct MaddpgConfig {
   int batch_size = 256;
   double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
   int agent_threads = 1;      // Threads running the agents' steps side by side (needs OpenMP).
+  double gradient_clip = 0.0;  // Max L2 norm of each network's gradient per step; 0 = no clipping.
 };
 
 // One agent's networks and optimizers.
@@ -63,6 +64,9 @@ struct AgentUpdateStats {
   double actor_loss = 0;
   double regularizer_loss = 0;    // The penalty R before lambda.
   Eigen::VectorXf mean_action;    // Batch mean of mu_i(o_i) [M].
+  // Set when a loss, a gradient or a parameter stopped being finite in this
+  // update, naming it ("agent 0 critic gradient"); empty otherwise.
+  std::string divergence;
 };
 
 class Maddpg {

@@ -22,6 +22,7 @@ struct TrainConfig {
   int updates_per_iteration = 2;   // Gradient updates (batches) per iteration.
   int test_interval = 10;          // Iterations between testing-return measurements.
   int test_episodes = 10;          // Deterministic episodes per testing-return measurement.
+  int checkpoint_interval = 0;     // Iterations between checkpoints (0: only at the end).
   int threads = 1;                 // Eigen threads inside each matrix product.
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
 };

@@ -57,4 +57,12 @@ class BasicAdam {
 
 using Adam = BasicAdam<float>;
 
+// g <- g * min(1, max_norm / ||g||): caps the step's gradient norm; 0 disables.
+template <class S>
+void ClipGradientNorm(Vector<S>& gradient, double max_norm) {
+  if (max_norm <= 0.0) return;
+  const S norm = gradient.norm();
+  if (norm > static_cast<S>(max_norm)) gradient *= static_cast<S>(max_norm) / norm;
+}
+
 }  // namespace imbue::nn

@@ -25,6 +25,9 @@ struct IterationMetrics {
   double rollout_seconds = 0;
   double update_seconds = 0;
   std::vector<AgentUpdateStats> agents;  // Averaged over the iteration's updates.
+  // Non-empty when an update of this iteration produced a non-finite value: what
+  // ("agent 0 critic gradient"). The iteration stops at that update.
+  std::string divergence;
 };
 
 // The independent random streams of a run, all forked from the run's seed.

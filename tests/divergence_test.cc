@@ -1,0 +1,73 @@
+// The divergence guard: a non-finite loss, gradient or parameter stops training
+// with a message naming it, and nothing after it is written.
+
+#include <filesystem>
+#include <limits>
+
+#include <gtest/gtest.h>
+
+#include "imbue/config/config.h"
+#include "imbue/nn/adam.h"
+#include "imbue/train/run.h"
+#include "imbue/train/trainer.h"
+#include "test_util.h"
+
+namespace imbue {
+namespace {
+
+using imbue::testing::TempDir;
+
+RunConfig SingleAgent(std::vector<ConfigOverride> overrides) {
+  overrides.push_back({"algo.hidden_width", "16"});
+  ConfigResult loaded = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/paper-single.toml", overrides);
+  EXPECT_TRUE(loaded.config) << loaded.error;
+  return *loaded.config;
+}
+
+TEST(DivergenceGuard, NamesTheAgentWhenAParameterTurnsNaN) {
+  Trainer trainer(SingleAgent({}));
+  for (int it = 0; it < 3; ++it) EXPECT_TRUE(trainer.RunIteration().divergence.empty());
+  trainer.maddpg().agent(0).critic.parameters()(0) = std::numeric_limits<float>::quiet_NaN();
+  const IterationMetrics& m = trainer.RunIteration();
+  EXPECT_NE(m.divergence.find("agent 0 critic"), std::string::npos) << m.divergence;
+}
+
+TEST(DivergenceGuard, ADivergingRunStopsNamingIterationAndNetworkAndWritesNoModel) {
+  TempDir dir;
+  const std::string run_dir = dir / "run";
+  std::string error;
+  TrainOptions options;
+  options.progress = false;
+  const RunConfig config = SingleAgent({{"algo.actor_lr", "1e3"}, {"algo.critic_lr", "1e3"},
+                                        {"algo.hidden_width", "200"}, {"train.iterations", "50"}});
+  EXPECT_FALSE(TrainToDirectory(config, run_dir, options, &error));
+  EXPECT_NE(error.find("diverged at iteration"), std::string::npos) << error;
+  EXPECT_NE(error.find("agent 0"), std::string::npos) << error;
+  EXPECT_NE(error.find("checkpoint"), std::string::npos) << error;
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(run_dir) / "checkpoint.bin"));
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(run_dir) / "summary.json"));
+}
+
+TEST(DivergenceGuard, RaisesNoFalseAlarmOnAHealthyClippedRun) {
+  const RunConfig config = SingleAgent({{"algo.actor_lr", "1e-3"}, {"algo.critic_lr", "1e-3"},
+                                        {"algo.gradient_clip", "1.0"}, {"train.iterations", "20"}});
+  Trainer trainer(config);
+  for (int it = 0; it < config.train.iterations; ++it) EXPECT_TRUE(trainer.RunIteration().divergence.empty());
+}
+
+TEST(GradientClip, CapsTheNormAndLeavesShortGradientsAlone) {
+  nn::Vector<double> g(2);
+  g << 3.0, 4.0;  // Norm 5.
+  nn::ClipGradientNorm(g, 1.0);
+  EXPECT_NEAR(g.norm(), 1.0, 1e-12);
+  EXPECT_NEAR(g(0) / g(1), 0.75, 1e-12);  // Direction kept.
+  nn::Vector<double> h(2);
+  h << 0.3, 0.4;
+  nn::ClipGradientNorm(h, 1.0);
+  EXPECT_EQ(h(0), 0.3);
+  nn::ClipGradientNorm(g, 0.0);  // Disabled.
+  EXPECT_NEAR(g.norm(), 1.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace imbue
