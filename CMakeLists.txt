@@ -34,6 +34,7 @@ add_library(imbue
   src/config/config.cc
   src/train/trainer.cc
   src/train/run.cc
+  src/train/state.cc
   src/train/flops.cc
   src/train/bench.cc
   src/io/files.cc
@@ -48,6 +49,7 @@ target_include_directories(imbue PUBLIC
 target_link_libraries(imbue
   PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
   PRIVATE tomlplusplus::tomlplusplus)
+# xxhash.h is used header-only (XXH_INLINE_ALL): nothing to link.
 target_compile_options(imbue PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
 # Eigen's matrix products take their packing buffers from the stack up to this
 # size instead of malloc/free per product: the update's 700-wide products need

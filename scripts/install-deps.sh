@@ -6,6 +6,7 @@ set -euo pipefail
 packages=(
   build-essential cmake
   libeigen3-dev libcli11-dev libtomlplusplus-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
+  libxxhash-dev
   libgtest-dev libbenchmark-dev
   python3-matplotlib python3-numpy
 )

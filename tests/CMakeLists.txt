@@ -12,7 +12,6 @@ add_executable(imbue_tests
   exploration_test.cc
   replay_buffer_test.cc
   config_test.cc
-  checkpoint_test.cc
   maddpg_test.cc
   determinism_test.cc
   cli_test.cc

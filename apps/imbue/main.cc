@@ -2,12 +2,15 @@
 // whether it does.
 //
 //   imbue train CONFIG.toml [--set key=value]... [--out RUN_DIR]
+//   imbue train --resume RUN_DIR
+//   imbue inspect CHECKPOINT [--json]
 //   imbue eval RUN_DIR [--episodes N] [--seed S] [--trajectories FILE.jsonl] [--json] [--render]
 //   imbue oracle CONFIG.toml [--set key=value]...
 //   imbue plot RUN_DIR [--out DIR]
 //   imbue bench CONFIG.toml... [--iterations N] [--set key=value]...
 
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -19,6 +22,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <nlohmann/json.hpp>
 
 #include <unistd.h>
 
@@ -28,6 +32,7 @@
 #include "imbue/analysis/return_optimal.h"
 #include "imbue/analysis/shortest_path.h"
 #include "imbue/config/config.h"
+#include "imbue/io/checkpoint.h"
 #include "imbue/io/files.h"
 #include "imbue/train/bench.h"
 #include "imbue/train/run.h"
@@ -43,6 +48,7 @@ int Fail(const std::string& message) {
 
 struct TrainArgs {
   std::string config_path;
+  std::string resume;
   std::vector<std::string> sets;
   std::string out;
   bool quiet = false;
@@ -74,7 +80,50 @@ std::optional<imbue::RunConfig> LoadWithOverrides(const std::string& path, const
   return loaded.config;
 }
 
+// Set by SIGINT/SIGTERM; the training loop checkpoints and stops when it sees it.
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void OnStopSignal(int signal) { g_stop_signal = signal; }
+
+// SA_RESETHAND: a second Ctrl-C kills at once; the checkpoint on disk is still
+// the last complete one, because every write is atomic.
+void InstallStopHandlers() {
+  struct sigaction action = {};
+  action.sa_handler = OnStopSignal;
+  action.sa_flags = SA_RESETHAND;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+// A clean stop by signal exits as the shell reports a signal death: 128 + its number.
+int ExitCodeFor(const imbue::TrainOutcome& outcome) { return outcome.stop_signal ? 128 + outcome.stop_signal : 0; }
+
+int RunResume(const TrainArgs& args) {
+  if (!args.config_path.empty() || !args.sets.empty() || !args.out.empty() || args.force || args.dry_run) {
+    return Fail("--resume RUN_DIR continues a run with the config it was trained with: it takes no CONFIG, "
+                "--set, --out, --force or --dry-run");
+  }
+  imbue::TrainOptions options;
+  options.progress = !args.quiet;
+  options.stop_signal = &g_stop_signal;
+  InstallStopHandlers();
+  imbue::TrainOutcome outcome;
+  std::string error;
+  if (!imbue::ResumeRunDirectory(args.resume, options, &error, &outcome)) return Fail(error);
+  if (outcome.already_complete) {
+    std::fprintf(stderr, "%s: already complete (%lld iterations): nothing to resume\n", args.resume.c_str(),
+                 static_cast<long long>(outcome.iteration));
+  } else if (!outcome.stop_signal) {
+    std::fprintf(stderr, "resumed %s from iteration %lld and completed it\n", args.resume.c_str(),
+                 static_cast<long long>(outcome.resumed_from));
+  }
+  return ExitCodeFor(outcome);
+}
+
 int RunTrain(const TrainArgs& args) {
+  if (!args.resume.empty()) return RunResume(args);
+  if (args.config_path.empty()) return Fail("train needs a CONFIG.toml, or --resume RUN_DIR");
   std::string load_error;
   const std::optional<imbue::RunConfig> loaded = LoadWithOverrides(args.config_path, args.sets, &load_error);
   if (!loaded) return Fail(load_error);
@@ -88,10 +137,17 @@ int RunTrain(const TrainArgs& args) {
   imbue::TrainOptions options;
   options.progress = !args.quiet;
   options.overwrite = args.force;
-  if (!imbue::TrainToDirectory(config, run_dir, options, &error)) return Fail(error);
-  std::fprintf(stderr, "trained %s: outputs in %s (config.toml, metrics.csv, checkpoint.bin, summary.json)\n",
-               config.name.c_str(), run_dir.c_str());
-  return 0;
+  options.stop_signal = &g_stop_signal;
+  InstallStopHandlers();
+  imbue::TrainOutcome outcome;
+  if (!imbue::TrainToDirectory(config, run_dir, options, &error, &outcome)) return Fail(error);
+  if (!outcome.stop_signal) {
+    std::fprintf(stderr, "trained %s: outputs in %s (config.toml, metrics.csv, checkpoint.bin, summary.json)\n",
+                 config.name.c_str(), run_dir.c_str());
+  } else {
+    std::fprintf(stderr, "continue it with: imbue train --resume %s\n", run_dir.c_str());
+  }
+  return ExitCodeFor(outcome);
 }
 
 int RunEval(const EvalArgs& args) {
@@ -195,6 +251,52 @@ int RunBench(const BenchArgs& args) {
   return 0;
 }
 
+struct InspectArgs {
+  std::string path;
+  bool json = false;
+};
+
+// What a checkpoint holds: its sections with their digests (equal digests mean
+// equal contents, which is how resumed runs are compared) and its counters.
+int RunInspect(const InspectArgs& args) {
+  namespace fs = std::filesystem;
+  const std::string path = fs::is_directory(args.path) ? (fs::path(args.path) / "checkpoint.bin").string() : args.path;
+  imbue::Checkpoint checkpoint;
+  std::string error;
+  if (!imbue::LoadCheckpoint(path, &checkpoint, &error)) return Fail(error);
+  const imbue::TrainerState& t = checkpoint.trainer;
+  nlohmann::json sections = nlohmann::json::array();
+  for (const imbue::CheckpointSection& s : checkpoint.sections) {
+    sections.push_back({{"tag", s.tag}, {"offset", s.offset}, {"bytes", s.length},
+                        {"digest", fmt::format("{:016x}", s.digest)}});
+  }
+  const nlohmann::json report = {
+      {"file", path},
+      {"format_version", imbue::kCheckpointVersion},
+      {"iteration", t.iteration},
+      {"env_steps", t.env_steps},
+      {"episodes", t.episodes},
+      {"sessions", checkpoint.log.sessions},
+      {"networks", t.networks.size()},
+      {"replay_size", t.replay.size},
+      {"sections", sections},
+  };
+  if (args.json) {
+    std::cout << report.dump(2) << "\n";
+    return 0;
+  }
+  std::cout << fmt::format("{}: imbue checkpoint, format version {}\n", path, imbue::kCheckpointVersion);
+  std::cout << fmt::format("  iteration {}, {} environment steps, {} episodes, {} session(s)\n", t.iteration,
+                           t.env_steps, t.episodes, checkpoint.log.sessions);
+  std::cout << fmt::format("  {} networks, {} optimizers, {} transitions in the replay buffer\n", t.networks.size(),
+                           t.optimizers.size(), t.replay.size);
+  std::cout << "  section      offset        bytes  digest\n";
+  for (const imbue::CheckpointSection& s : checkpoint.sections) {
+    std::cout << fmt::format("  {:<7} {:>11} {:>12}  {:016x}\n", s.tag, s.offset, s.length, s.digest);
+  }
+  return 0;
+}
+
 struct PlotArgs {
   std::string run_dir;
   std::string out;
@@ -241,8 +343,10 @@ int main(int argc, char** argv) {
 
   TrainArgs train_args;
   CLI::App* train = app.add_subcommand("train", "Train agents from a TOML config into a run directory.");
-  train->add_option("config", train_args.config_path, "The TOML config, e.g. configs/paper-single.toml")
-      ->required();
+  train->add_option("config", train_args.config_path, "The TOML config, e.g. configs/paper-single.toml");
+  train->add_option("--resume", train_args.resume,
+                    "Continue the run in RUN_DIR from its last checkpoint; it ends bit-identical to the run\n"
+                    "never interrupted (SIGINT/SIGTERM stop a run cleanly after a checkpoint)");
   train->add_option("--set", train_args.sets,
                     "Override a config key by its dotted path, e.g. --set train.iterations=100,\n"
                     "--set seed=3, --set env.observation=full, --set agents[0].prior=[0,0.6,0.4]")
@@ -278,6 +382,12 @@ int main(int argc, char** argv) {
   plot->add_option("run_dir", plot_args.run_dir, "A run directory")->required();
   plot->add_option("--out", plot_args.out, "Where the figures go (default RUN_DIR/figures)");
 
+  InspectArgs inspect_args;
+  CLI::App* inspect = app.add_subcommand(
+      "inspect", "Verify a checkpoint and show what it holds: counters, and each section's size and digest.");
+  inspect->add_option("path", inspect_args.path, "A checkpoint file, or a run directory")->required();
+  inspect->add_flag("--json", inspect_args.json, "Print as JSON");
+
   BenchArgs bench_args;
   CLI::App* bench = app.add_subcommand(
       "bench", "Train presets for a fixed number of iterations and report seconds per iteration (rollout,\n"
@@ -303,5 +413,6 @@ int main(int argc, char** argv) {
   if (oracle->parsed()) return RunOracle(oracle_args);
   if (plot->parsed()) return RunPlot(plot_args, argv[0]);
   if (bench->parsed()) return RunBench(bench_args);
+  if (inspect->parsed()) return RunInspect(inspect_args);
   return RunEval(eval_args);
 }

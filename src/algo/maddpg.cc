@@ -91,6 +91,14 @@ std::vector<nn::Mlp*> Maddpg::Networks() {
   return networks;
 }
 
+std::vector<const nn::Mlp*> Maddpg::Networks() const {
+  std::vector<const nn::Mlp*> networks;
+  for (const MaddpgAgent& agent : agents_) {
+    networks.insert(networks.end(), {&agent.actor, &agent.critic, &agent.target_actor, &agent.target_critic});
+  }
+  return networks;
+}
+
 void Maddpg::Act(const Eigen::MatrixXf& observations, Eigen::MatrixXf& distributions) {
   distributions.resize(num_actions_, num_agents());
   act_workspaces_.resize(num_agents());

@@ -100,6 +100,57 @@ void GridNavigation::SetState(const std::vector<Pose>& poses, const std::vector<
   WriteObservations();
 }
 
+EnvState GridNavigation::state() const {
+  return {rng_.state(), poses_, destinations_, arrived_, rewards_, step_count_};
+}
+
+bool GridNavigation::RestoreState(const EnvState& state, std::string* error) {
+  const size_t n = static_cast<size_t>(config_.num_agents);
+  if (state.poses.size() != n || state.destinations.size() != n || state.arrived.size() != n ||
+      state.rewards.size() != n) {
+    *error = fmt::format("environment state holds {} agents, the config has {}", state.poses.size(), n);
+    return false;
+  }
+  auto inside = [&](const Cell& c) { return c.x >= 0 && c.x < config_.width && c.y >= 0 && c.y < config_.height; };
+  for (size_t i = 0; i < n; ++i) {
+    const Pose& pose = state.poses[i];
+    if (!inside(pose.cell) || !inside(state.destinations[i]) || pose.heading < 0 || pose.heading >= kNumHeadings) {
+      *error = fmt::format("environment state: agent {} at ({}, {}) heading {}, destination ({}, {}): outside the "
+                           "{}x{} grid or heading not in 0..3",
+                           i, pose.cell.x, pose.cell.y, pose.heading, state.destinations[i].x,
+                           state.destinations[i].y, config_.width, config_.height);
+      return false;
+    }
+    if (state.arrived[i] > 1 || (state.arrived[i] == 1 && !(pose.cell == state.destinations[i]))) {
+      *error = fmt::format("environment state: agent {} is marked arrived ({}) away from its destination", i,
+                           state.arrived[i]);
+      return false;
+    }
+    if (!std::isfinite(state.rewards[i])) {
+      *error = fmt::format("environment state: agent {}'s last reward is not finite", i);
+      return false;
+    }
+  }
+  if (state.step_count < 0 || state.step_count > config_.max_steps) {
+    *error = fmt::format("environment state: step count {} outside 0..{} (env.max_steps)", state.step_count,
+                         config_.max_steps);
+    return false;
+  }
+  if (!rng_.set_state(state.rng)) {
+    *error = "environment state: the destination generator's state is all zeros";
+    return false;
+  }
+  poses_ = state.poses;
+  destinations_ = state.destinations;
+  arrived_ = state.arrived;
+  rewards_ = state.rewards;
+  arrived_count_ = 0;
+  for (uint8_t a : arrived_) arrived_count_ += a;
+  step_count_ = state.step_count;
+  WriteObservations();
+  return true;
+}
+
 void GridNavigation::Step(const int* actions) {
   for (int i = 0; i < config_.num_agents; ++i) {
     if (arrived_[i]) {

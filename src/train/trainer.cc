@@ -1,10 +1,13 @@
 #include "imbue/train/trainer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include <Eigen/Core>
+#include <fmt/format.h>
 
 #include "imbue/algo/exploration.h"
 
@@ -77,6 +80,7 @@ const IterationMetrics& Trainer::RunIteration() {
       }
       return_sum += episode_return;
       ++metrics.episodes_ended;
+      ++episodes_;
       env_.Reset();
     }
   }
@@ -138,6 +142,141 @@ double Trainer::TestReturn(int episodes) {
     }
   }
   return total / episodes;
+}
+
+void Trainer::CaptureState(TrainerState* state) const {
+  const std::vector<const nn::Mlp*> networks = maddpg_.Networks();
+  state->networks.resize(networks.size());
+  for (size_t k = 0; k < networks.size(); ++k) {
+    state->networks[k].shape = networks[k]->shape();
+    state->networks[k].parameters = networks[k]->parameters();
+  }
+  state->optimizers.resize(2 * static_cast<size_t>(maddpg_.num_agents()));
+  for (int i = 0; i < maddpg_.num_agents(); ++i) {
+    const MaddpgAgent& agent = maddpg_.agent(i);
+    for (int role = 0; role < 2; ++role) {
+      const nn::Adam& adam = role == 0 ? agent.actor_optimizer : agent.critic_optimizer;
+      OptimizerState& out = state->optimizers[2 * i + role];
+      out.step = adam.step();
+      out.first_moment = adam.first_moment();
+      out.second_moment = adam.second_moment();
+    }
+  }
+  ReplayState& replay = state->replay;
+  replay.capacity = replay_.capacity();
+  replay.size = replay_.size();
+  replay.next = replay_.next_slot();
+  replay.observations = replay_.observations().leftCols(replay.size);
+  replay.actions = replay_.actions().leftCols(replay.size);
+  replay.rewards = replay_.rewards().leftCols(replay.size);
+  replay.next_observations = replay_.next_observations().leftCols(replay.size);
+  replay.next_arrived = replay_.next_arrived().leftCols(replay.size);
+  state->noise_rng = noise_rng_.state();
+  state->sample_rng = sample_rng_.state();
+  state->env = env_.state();
+  state->test_env = test_env_.state();
+  state->iteration = iteration_;
+  state->env_steps = env_steps_;
+  state->episodes = episodes_;
+  state->episode_returns = episode_returns_;
+}
+
+bool Trainer::RestoreState(const TrainerState& state, std::string* error) {
+  const int n = config_.env.num_agents;
+  std::vector<nn::Mlp*> networks = maddpg_.Networks();
+  if (!CheckNetworksFit(state.networks, networks, error)) return false;
+  if (state.optimizers.size() != 2 * static_cast<size_t>(n)) {
+    *error = fmt::format("holds {} optimizers, the config describes {}", state.optimizers.size(), 2 * n);
+    return false;
+  }
+  for (size_t k = 0; k < state.optimizers.size(); ++k) {
+    const OptimizerState& adam = state.optimizers[k];
+    const Eigen::Index size = networks[4 * (k / 2) + k % 2]->num_parameters();
+    const std::string name = NetworkName(4 * (k / 2) + k % 2) + " optimizer";
+    if (adam.first_moment.size() != size || adam.second_moment.size() != size) {
+      *error = fmt::format("{} holds moments of {} and {} entries, its network has {} parameters", name,
+                           adam.first_moment.size(), adam.second_moment.size(), size);
+      return false;
+    }
+    if (adam.step < 0 || !AllFinite(adam.first_moment.data(), size) || !AllFinite(adam.second_moment.data(), size) ||
+        (adam.second_moment.array() < 0).any()) {
+      *error = fmt::format("{} holds a negative step count, a non-finite moment or a negative second moment", name);
+      return false;
+    }
+  }
+  const ReplayState& replay = state.replay;
+  if (replay.capacity != replay_.capacity() || replay.size < 0 || replay.size > replay.capacity || replay.next < 0 ||
+      replay.next >= replay.capacity || (replay.size < replay.capacity && replay.next != replay.size)) {
+    *error = fmt::format("replay buffer: capacity {}, size {}, next slot {} do not fit replay.capacity = {}",
+                         replay.capacity, replay.size, replay.next, replay_.capacity());
+    return false;
+  }
+  auto fits = [&](const Eigen::MatrixXf& m, const Eigen::MatrixXf& like) {
+    return m.rows() == like.rows() && m.cols() == replay.size;
+  };
+  if (!fits(replay.observations, replay_.observations()) || !fits(replay.actions, replay_.actions()) ||
+      !fits(replay.rewards, replay_.rewards()) || !fits(replay.next_observations, replay_.next_observations()) ||
+      !fits(replay.next_arrived, replay_.next_arrived())) {
+    *error = fmt::format("replay buffer: its matrices do not have the config's rows ({} agents) and {} columns", n,
+                         replay.size);
+    return false;
+  }
+  const int64_t capacity = replay_.capacity();
+  const int64_t iterations = config_.train.iterations;
+  const int64_t steps = config_.train.steps_per_iteration;
+  if (state.iteration < 0 || state.iteration > iterations || state.env_steps != state.iteration * steps ||
+      state.episodes < 0 || state.episodes > state.env_steps || replay.size != std::min(state.env_steps, capacity) ||
+      replay.next != state.env_steps % capacity) {
+    *error = fmt::format(
+        "counters do not agree with the config: iteration {} (of {}), {} environment steps ({} per iteration), "
+        "{} episodes, replay size {} and next slot {}",
+        state.iteration, iterations, state.env_steps, steps, state.episodes, replay.size, replay.next);
+    return false;
+  }
+  if (state.episode_returns.size() != static_cast<size_t>(n) ||
+      !std::all_of(state.episode_returns.begin(), state.episode_returns.end(), [](double r) { return std::isfinite(r); })) {
+    *error = fmt::format("holds {} running episode returns (need {} finite values)", state.episode_returns.size(), n);
+    return false;
+  }
+  GridNavigation env = env_, test_env = test_env_;
+  std::string env_error;
+  if (!env.RestoreState(state.env, &env_error) || !test_env.RestoreState(state.test_env, &env_error)) {
+    *error = env_error;
+    return false;
+  }
+  Rng noise = noise_rng_, sample = sample_rng_;
+  if (!noise.set_state(state.noise_rng) || !sample.set_state(state.sample_rng)) {
+    *error = "an exploration or sampling generator's state is all zeros";
+    return false;
+  }
+
+  // Everything checked: apply.
+  for (size_t k = 0; k < networks.size(); ++k) networks[k]->parameters() = state.networks[k].parameters;
+  for (int i = 0; i < n; ++i) {
+    MaddpgAgent& agent = maddpg_.agent(i);
+    for (int role = 0; role < 2; ++role) {
+      nn::Adam& adam = role == 0 ? agent.actor_optimizer : agent.critic_optimizer;
+      const OptimizerState& in = state.optimizers[2 * i + role];
+      adam.first_moment() = in.first_moment;
+      adam.second_moment() = in.second_moment;
+      adam.set_step(in.step);
+    }
+  }
+  replay_.observations().leftCols(replay.size) = replay.observations;
+  replay_.actions().leftCols(replay.size) = replay.actions;
+  replay_.rewards().leftCols(replay.size) = replay.rewards;
+  replay_.next_observations().leftCols(replay.size) = replay.next_observations;
+  replay_.next_arrived().leftCols(replay.size) = replay.next_arrived;
+  replay_.RestorePosition(replay.size, replay.next);
+  env_ = env;
+  test_env_ = test_env;
+  noise_rng_ = noise;
+  sample_rng_ = sample;
+  iteration_ = static_cast<int>(state.iteration);
+  env_steps_ = state.env_steps;
+  episodes_ = state.episodes;
+  episode_returns_ = state.episode_returns;
+  return true;
 }
 
 }  // namespace imbue

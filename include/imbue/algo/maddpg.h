@@ -91,6 +91,7 @@ class Maddpg {
 
   // Every network's shape, in checkpoint order (actor, critic, targets per agent).
   std::vector<nn::Mlp*> Networks();
+  std::vector<const nn::Mlp*> Networks() const;
 
  private:
   MaddpgConfig config_;

@@ -7,6 +7,15 @@
 
 namespace imbue {
 
+// Everything that determines an Rng's future output, as a plain value a
+// checkpoint stores and restores verbatim.
+struct RngState {
+  uint64_t words[4] = {0, 0, 0, 0};
+  double spare_normal = 0.0;  // The second Box-Muller value, pending when has_spare_normal.
+  bool has_spare_normal = false;
+  friend bool operator==(const RngState&, const RngState&) = default;
+};
+
 // xoshiro256** seeded through splitmix64. Small, fast, and its whole state is
 // four words, which a checkpoint can store verbatim.
 class Rng {
@@ -62,6 +71,23 @@ class Rng {
     double u;
     do u = Uniform(); while (u <= 0.0);
     return -std::log(-std::log(u));
+  }
+
+  RngState state() const {
+    RngState s;
+    for (int k = 0; k < 4; ++k) s.words[k] = state_[k];
+    s.spare_normal = spare_normal_;
+    s.has_spare_normal = has_spare_normal_;
+    return s;
+  }
+  // xoshiro's all-zero state is a fixed point (it would emit zeros forever); a
+  // checkpoint never holds it, so it is refused.
+  bool set_state(const RngState& s) {
+    if ((s.words[0] | s.words[1] | s.words[2] | s.words[3]) == 0) return false;
+    for (int k = 0; k < 4; ++k) state_[k] = s.words[k];
+    spare_normal_ = s.spare_normal;
+    has_spare_normal_ = s.has_spare_normal;
+    return true;
   }
 
   // A seed for an independent child stream (environment, sampler, noise, ...).

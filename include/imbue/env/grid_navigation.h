@@ -62,6 +62,19 @@ struct EnvConfig {
 struct Pose {
   Cell cell;
   int heading = 0;
+  friend bool operator==(const Pose&, const Pose&) = default;
+};
+
+// The running episode and the destination generator: what a checkpoint needs
+// to continue an environment exactly where it stood.
+struct EnvState {
+  RngState rng;
+  std::vector<Pose> poses;
+  std::vector<Cell> destinations;
+  std::vector<uint8_t> arrived;
+  std::vector<float> rewards;  // Of the last step.
+  int step_count = 0;
+  friend bool operator==(const EnvState&, const EnvState&) = default;
 };
 Pose ApplyAction(const Pose& pose, int action, int width, int height);
 
@@ -97,6 +110,12 @@ class GridNavigation {
   void SetState(const std::vector<Pose>& poses, const std::vector<Cell>& destinations);
 
   Rng& rng() { return rng_; }
+
+  EnvState state() const;
+  // Checks the state against the config first (agent count, cells inside the
+  // grid, headings, step count, arrived agents on their destinations): on
+  // failure the environment is unchanged and *error names the problem.
+  bool RestoreState(const EnvState& state, std::string* error);
 
  private:
   void WriteObservations();

@@ -1,32 +1,72 @@
 #pragma once
-// The model checkpoint: every network's shape and flat parameters, checked by a
-// CRC-32, written atomically.
+// The training checkpoint: everything a run needs to continue bit-exactly
+// (train/state.h), in a versioned, checksummed binary file written atomically.
 //
 // Layout (little-endian):
-//   "IMBUECKP" | u32 version | u32 network count |
-//   per network: i32 input, hidden_width, hidden_layers, output, output_activation,
-//                u64 parameter count, f32[count] |
-//   u32 CRC-32 of every preceding byte
+//   "IMBUECKP" | u32 format version |
+//   sections, each: char[4] tag | u64 payload length | payload
+//     CONF  the resolved config TOML the run was trained with
+//     NETS  u32 count; per network: i32 input, hidden_width, hidden_layers,
+//           output, output_activation | f32 vector of parameters
+//     OPTM  u32 count; per Adam: i64 step | f32 vector m | f32 vector v
+//     RPLY  i32 capacity, size, next | five f32 matrices (filled columns)
+//     RNGS  exploration and sampling generators
+//     ENVS  the training and the testing environment
+//     LOOP  i64 iteration, env_steps, episodes | f64 vector of running returns
+//     RLOG  metrics.csv text | f64 vector of train returns | f64 last test
+//           return, rollout, update and wall seconds | i64 sessions
+//   u64 XXH3-64 of every preceding byte
+// A vector is u64 count then its elements; a matrix i64 rows, i64 cols, then
+// column-major elements; a string u64 length then bytes; a generator four u64
+// words, f64 spare normal, u8 has-spare; an environment its generator, i32 step
+// count, u32 agents, then per agent i32 x, y, heading, destination x, y,
+// u8 arrived, f32 last reward.
 
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "imbue/algo/maddpg.h"
+#include "imbue/train/state.h"
 
 namespace imbue {
 
 inline constexpr char kCheckpointMagic[8] = {'I', 'M', 'B', 'U', 'E', 'C', 'K', 'P'};
-inline constexpr uint32_t kCheckpointVersion = 1;
+inline constexpr uint32_t kCheckpointVersion = 2;
 
-uint32_t Crc32(std::string_view bytes);
+// Where each section lies in a parsed file, for `imbue inspect`.
+struct CheckpointSection {
+  std::string tag;
+  size_t offset = 0;  // Of the tag.
+  size_t length = 0;  // Of the payload.
+  uint64_t digest = 0;  // XXH3-64 of the payload: equal digests, equal contents.
+};
 
-std::string SerializeCheckpoint(Maddpg& maddpg);
-// Verifies everything before touching maddpg: on failure it is left unchanged
-// and *error says what is wrong (with the byte offset where it applies).
-bool DeserializeCheckpoint(std::string_view bytes, Maddpg& maddpg, std::string* error);
+struct Checkpoint {
+  std::string config_toml;  // RunConfigToToml of the config it was trained with.
+  TrainerState trainer;
+  RunLog log;
+  std::vector<CheckpointSection> sections;  // Filled by ParseCheckpoint; ignored when writing.
+};
 
-bool SaveCheckpoint(const std::string& path, Maddpg& maddpg, std::string* error);
-bool LoadCheckpoint(const std::string& path, Maddpg& maddpg, std::string* error);
+uint64_t CheckpointHash(std::string_view bytes);
+
+std::string SerializeCheckpoint(const Checkpoint& checkpoint);
+
+// Reads every byte of the structure with bounds checks: on failure *error says
+// what is wrong and at which byte offset, and *checkpoint is unspecified.
+// Whether the contents fit a config is Trainer::RestoreState's to check.
+// verify_checksum = false exists for the fuzzer, to reach the parsing behind it.
+bool ParseCheckpoint(std::string_view bytes, Checkpoint* checkpoint, std::string* error,
+                     bool verify_checksum = true);
+
+bool SaveCheckpoint(const std::string& path, const Checkpoint& checkpoint, std::string* error);
+// Errors are prefixed with the path.
+bool LoadCheckpoint(const std::string& path, Checkpoint* checkpoint, std::string* error);
+
+// For evaluation: the networks of the checkpoint at path, checked against
+// maddpg's architecture before any parameter is copied.
+bool LoadCheckpointModel(const std::string& path, Maddpg& maddpg, std::string* error);
 
 }  // namespace imbue

@@ -46,6 +46,8 @@ class BasicAdam {
   const AdamConfig& config() const { return config_; }
   Vector<S>& first_moment() { return first_moment_; }
   Vector<S>& second_moment() { return second_moment_; }
+  const Vector<S>& first_moment() const { return first_moment_; }
+  const Vector<S>& second_moment() const { return second_moment_; }
   void set_step(int64_t step) { step_ = step; }
 
  private:

@@ -44,6 +44,11 @@ class ReplayBuffer {
   Eigen::MatrixXf& rewards() { return rewards_; }
   Eigen::MatrixXf& next_observations() { return next_observations_; }
   Eigen::MatrixXf& next_arrived() { return next_arrived_; }
+  const Eigen::MatrixXf& observations() const { return observations_; }
+  const Eigen::MatrixXf& actions() const { return actions_; }
+  const Eigen::MatrixXf& rewards() const { return rewards_; }
+  const Eigen::MatrixXf& next_observations() const { return next_observations_; }
+  const Eigen::MatrixXf& next_arrived() const { return next_arrived_; }
   void RestorePosition(int size, int next) { size_ = size; next_ = next; }
 
  private:

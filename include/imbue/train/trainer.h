@@ -13,6 +13,7 @@
 #include "imbue/config/config.h"
 #include "imbue/env/grid_navigation.h"
 #include "imbue/replay/replay_buffer.h"
+#include "imbue/train/state.h"
 
 namespace imbue {
 
@@ -52,7 +53,16 @@ class Trainer {
   // drawn from the testing stream.
   double TestReturn(int episodes);
 
+  // Everything that determines the rest of the run (train/state.h).
+  void CaptureState(TrainerState* state) const;
+  // Checks every part of the state against this trainer's config (network
+  // shapes, sizes, counters, environment poses) before changing anything; on
+  // failure the trainer is unchanged and *error names the part that is wrong.
+  bool RestoreState(const TrainerState& state, std::string* error);
+
   int iteration() const { return iteration_; }
+  int64_t env_steps() const { return env_steps_; }
+  int64_t episodes() const { return episodes_; }
   const RunConfig& config() const { return config_; }
   Maddpg& maddpg() { return maddpg_; }
 
@@ -66,6 +76,7 @@ class Trainer {
   Rng sample_rng_;
   int iteration_ = 0;
   int64_t env_steps_ = 0;
+  int64_t episodes_ = 0;
   std::vector<double> episode_returns_;  // Per agent, of the running episode.
 
   // Reused buffers.

@@ -1,0 +1,78 @@
+#pragma once
+// Everything a run needs to continue exactly where it stopped, as plain values:
+// what a checkpoint (io/checkpoint.h) stores, and what Trainer and the run
+// directory capture and restore. Nothing here knows about bytes on disk.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "imbue/core/rng.h"
+#include "imbue/env/grid_navigation.h"
+#include "imbue/nn/mlp.h"
+
+namespace imbue {
+
+struct NetworkState {
+  nn::MlpShape shape;
+  Eigen::VectorXf parameters;
+};
+
+struct OptimizerState {
+  int64_t step = 0;  // Adam's bias-correction step count.
+  Eigen::VectorXf first_moment;
+  Eigen::VectorXf second_moment;
+};
+
+// The filled part of the replay ring: columns [0, size) of each matrix.
+struct ReplayState {
+  int capacity = 0;
+  int size = 0;
+  int next = 0;  // The slot the next transition overwrites.
+  Eigen::MatrixXf observations;       // [N * obs, size]
+  Eigen::MatrixXf actions;            // [N * M, size]
+  Eigen::MatrixXf rewards;            // [N, size]
+  Eigen::MatrixXf next_observations;  // [N * obs, size]
+  Eigen::MatrixXf next_arrived;       // [N, size]
+};
+
+struct TrainerState {
+  std::vector<NetworkState> networks;      // Maddpg::Networks() order: per agent actor, critic, targets.
+  std::vector<OptimizerState> optimizers;  // Per agent: actor, then critic.
+  ReplayState replay;
+  RngState noise_rng;
+  RngState sample_rng;
+  EnvState env;       // The training episode in progress.
+  EnvState test_env;  // The testing-return episodes' generator.
+  int64_t iteration = 0;  // Iterations completed; also the exploration schedule's position.
+  int64_t env_steps = 0;
+  int64_t episodes = 0;   // Training episodes ended so far.
+  std::vector<double> episode_returns;  // Per agent, of the running episode.
+};
+
+// What the run directory has accumulated: the metrics.csv text so far and what
+// summary.json is computed from.
+struct RunLog {
+  std::string metrics_csv;            // Header and one row per completed iteration.
+  std::vector<double> train_returns;  // Per iteration; NaN where no episode ended.
+  double last_test_return = 0;        // NaN until the first test.
+  double rollout_seconds = 0;
+  double update_seconds = 0;
+  double wall_seconds = 0;            // Summed over every session of the run.
+  int64_t sessions = 1;               // 1 + the number of resumes.
+};
+
+// "agent 1 target critic": network k of Maddpg::Networks().
+std::string NetworkName(size_t k);
+
+bool AllFinite(const float* values, Eigen::Index count);
+
+// Whether stored networks can be loaded into `networks`: the same count, each
+// with the same shape and parameter count, and every parameter finite. On
+// failure *error names the first network that does not fit and both shapes.
+bool CheckNetworksFit(const std::vector<NetworkState>& stored, const std::vector<nn::Mlp*>& networks,
+                      std::string* error);
+
+}  // namespace imbue

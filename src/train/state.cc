@@ -1,0 +1,48 @@
+#include "imbue/train/state.h"
+
+#include <cmath>
+
+#include <fmt/format.h>
+
+namespace imbue {
+
+std::string NetworkName(size_t k) {
+  static constexpr const char* kRoles[4] = {"actor", "critic", "target actor", "target critic"};
+  return fmt::format("agent {} {}", k / 4, kRoles[k % 4]);
+}
+
+bool AllFinite(const float* values, Eigen::Index count) {
+  for (Eigen::Index j = 0; j < count; ++j) {
+    if (!std::isfinite(values[j])) return false;
+  }
+  return true;
+}
+
+bool CheckNetworksFit(const std::vector<NetworkState>& stored, const std::vector<nn::Mlp*>& networks,
+                      std::string* error) {
+  if (stored.size() != networks.size()) {
+    *error = fmt::format("holds {} networks, the config describes {} ({} agents x 4)", stored.size(),
+                         networks.size(), networks.size() / 4);
+    return false;
+  }
+  for (size_t k = 0; k < networks.size(); ++k) {
+    const nn::MlpShape& want = networks[k]->shape();
+    const nn::MlpShape& have = stored[k].shape;
+    if (!(have == want) || stored[k].parameters.size() != networks[k]->num_parameters()) {
+      *error = fmt::format(
+          "architecture mismatch: {} is {}->{}x{}->{} ({} parameters) in the checkpoint, the config describes "
+          "{}->{}x{}->{} ({} parameters)",
+          NetworkName(k), have.input, have.hidden_layers, have.hidden_width, have.output,
+          stored[k].parameters.size(), want.input, want.hidden_layers, want.hidden_width, want.output,
+          networks[k]->num_parameters());
+      return false;
+    }
+    if (!AllFinite(stored[k].parameters.data(), stored[k].parameters.size())) {
+      *error = fmt::format("{} holds a non-finite parameter", NetworkName(k));
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace imbue
