@@ -36,3 +36,12 @@ if(NOT IMBUE_SANITIZE)
   target_compile_definitions(imbue_allocation_test PRIVATE IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(imbue_allocation_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
+
+# SIGKILL, SIGTERM and SIGINT at random moments of real runs, each resumed and
+# compared bit for bit with the run never interrupted (docs/reliability.md).
+add_test(NAME kill_resume
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/kill-resume-check.py
+          --imbue $<TARGET_FILE:imbue_cli> --config ${PROJECT_SOURCE_DIR}/configs/paper-dual.toml
+          --set train.iterations=40 train.checkpoint_interval=3 algo.hidden_width=64
+          --trials 6 --signal-trials 2 --seed 7 --work ${CMAKE_CURRENT_BINARY_DIR}/kill-resume)
+set_tests_properties(kill_resume PROPERTIES TIMEOUT 300)

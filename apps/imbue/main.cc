@@ -86,11 +86,12 @@ volatile std::sig_atomic_t g_stop_signal = 0;
 extern "C" void OnStopSignal(int signal) { g_stop_signal = signal; }
 
 // SA_RESETHAND: a second Ctrl-C kills at once; the checkpoint on disk is still
-// the last complete one, because every write is atomic.
+// the last complete one, because every write is atomic. SA_RESTART: a signal
+// landing inside a checkpoint's write or fsync must not fail that write.
 void InstallStopHandlers() {
   struct sigaction action = {};
   action.sa_handler = OnStopSignal;
-  action.sa_flags = SA_RESETHAND;
+  action.sa_flags = SA_RESETHAND | SA_RESTART;
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);

@@ -1,11 +1,16 @@
 #include "imbue/train/bench.h"
 
+#include <stdlib.h>
+
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 
 #include <Eigen/Core>
 #include <fmt/format.h>
 
+#include "imbue/io/checkpoint.h"
+#include "imbue/io/files.h"
 #include "imbue/train/flops.h"
 #include "imbue/train/trainer.h"
 
@@ -16,6 +21,33 @@ double Median(std::vector<double> values) {
   if (values.empty()) return 0.0;
   std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
   return values[values.size() / 2];
+}
+
+// Median seconds of a whole checkpoint written as training writes it, into a
+// scratch directory on the temporary file system.
+void MeasureCheckpoint(const RunConfig& config, const Trainer& trainer, TrainingBenchmark* result) {
+  std::string scratch = (std::filesystem::temp_directory_path() / "imbue-bench-XXXXXX").string();
+  if (::mkdtemp(scratch.data()) == nullptr) return;
+  const std::string path = scratch + "/checkpoint.bin";
+  std::vector<double> seconds;
+  for (int r = 0; r < 5; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    Checkpoint checkpoint;
+    checkpoint.config_toml = RunConfigToToml(config);
+    trainer.CaptureState(&checkpoint.trainer);
+    const std::string bytes = SerializeCheckpoint(checkpoint);
+    std::string error;
+    if (!WriteFileAtomically(path, bytes, &error)) break;
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    result->checkpoint_bytes = static_cast<double>(bytes.size());
+  }
+  std::error_code ec;
+  std::filesystem::remove_all(scratch, ec);
+  result->checkpoint_seconds = Median(seconds);
+  const int interval = config.train.checkpoint_interval;
+  const double writes = (interval > 0 ? config.train.iterations / interval : 0) + 1;
+  result->checkpoint_overhead =
+      writes * result->checkpoint_seconds / std::max(result->projected_run_seconds, 1e-12);
 }
 
 }  // namespace
@@ -74,22 +106,28 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
   result.ceiling_threads = threads;
   Eigen::setNbThreads(config.train.threads);
   result.projected_run_seconds = result.seconds_per_iteration * config.train.iterations;
+  MeasureCheckpoint(config, trainer, &result);
   return result;
 }
 
 std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& results) {
-  std::string out = fmt::format("{:<20} {:>10} {:>10} {:>10} {:>12} {:>10} {:>10} {:>8} {:>10}\n", "preset",
-                                "s/iter", "rollout", "update", "env steps/s", "GFLOP/s", "ceiling", "share",
-                                "full run");
+  std::string out = fmt::format("{:<20} {:>10} {:>10} {:>10} {:>12} {:>10} {:>10} {:>8} {:>10} {:>9} {:>9}\n",
+                                "preset", "s/iter", "rollout", "update", "env steps/s", "GFLOP/s", "ceiling", "share",
+                                "full run", "ckpt MB", "ckpt s");
   for (const TrainingBenchmark& r : results) {
-    out += fmt::format("{:<20} {:>10.4f} {:>10.4f} {:>10.4f} {:>12.0f} {:>10.1f} {:>10.1f} {:>7.0f}% {:>9.1f}s\n",
-                       r.name, r.seconds_per_iteration, r.rollout_seconds, r.update_seconds, r.env_steps_per_second,
-                       r.update_gflops, r.ceiling_gflops, 100.0 * r.update_gflops / std::max(r.ceiling_gflops, 1e-9),
-                       r.projected_run_seconds);
+    out += fmt::format(
+        "{:<20} {:>10.4f} {:>10.4f} {:>10.4f} {:>12.0f} {:>10.1f} {:>10.1f} {:>7.0f}% {:>9.1f}s {:>9.2f} {:>9.4f}\n",
+        r.name, r.seconds_per_iteration, r.rollout_seconds, r.update_seconds, r.env_steps_per_second, r.update_gflops,
+        r.ceiling_gflops, 100.0 * r.update_gflops / std::max(r.ceiling_gflops, 1e-9), r.projected_run_seconds,
+        r.checkpoint_bytes / 1e6, r.checkpoint_seconds);
   }
   out += "medians over the timed iterations; 'ceiling' is a bare W[w,w] x X[w,256] product in the same process "
          "on all the threads the run may use, "
-         "'share' the update's fraction of it; 'full run' = s/iter x the config's iterations\n";
+         "'share' the update's fraction of it; 'full run' = s/iter x the config's iterations;\n"
+         "'ckpt' is one whole checkpoint (capture, serialize, write, fsync, rename), median of 5\n";
+  for (const TrainingBenchmark& r : results) {
+    out += fmt::format("{}: its checkpoints add {:.1f}% to the full run\n", r.name, 100.0 * r.checkpoint_overhead);
+  }
   return out;
 }
 

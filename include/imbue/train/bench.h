@@ -24,6 +24,11 @@ struct TrainingBenchmark {
   double ceiling_gflops = 0;           // Bare W [w, w] x X [w, B] product, median.
   int ceiling_threads = 1;             // Eigen threads of that product: all the run may use.
   double projected_run_seconds = 0;    // seconds_per_iteration x the config's iterations.
+  // One full checkpoint (capture, serialize, atomic write with fsync), median of 5.
+  double checkpoint_bytes = 0;
+  double checkpoint_seconds = 0;
+  // What the config's train.checkpoint_interval adds to the run, as a fraction of its training time.
+  double checkpoint_overhead = 0;
 };
 
 // Trains config for warmup + iterations iterations and measures the timed ones.
