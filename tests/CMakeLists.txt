@@ -18,6 +18,10 @@ add_executable(imbue_tests
   return_optimal_test.cc
   learning_test.cc
   divergence_test.cc
+  fuzz_regression_test.cc
+  checkpoint_test.cc
+  resume_test.cc
+  resume_cli_test.cc
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)

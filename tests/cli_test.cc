@@ -25,57 +25,11 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using imbue::testing::CliResult;
+using imbue::testing::ReadAll;
+using imbue::testing::RunCli;
 using imbue::testing::TempDir;
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  std::stringstream out;
-  out << file.rdbuf();
-  return out.str();
-}
-
-void WriteAll(const std::string& path, const std::string& text) {
-  std::ofstream file(path, std::ios::binary | std::ios::trunc);
-  file << text;
-}
-
-std::string Quote(const std::string& s) {
-  std::string out(1, '\'');
-  for (char c : s) {
-    if (c == '\'') {
-      out.append("'\\''");
-    } else {
-      out.push_back(c);
-    }
-  }
-  out.push_back('\'');
-  return out;
-}
-
-struct CliResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-// Runs the binary with arguments (each quoted for the shell); stdout and stderr are captured.
-CliResult RunCli(const std::vector<std::string>& args, const TempDir& scratch) {
-  static int counter = 0;
-  const std::string out_path = scratch / ("stdout-" + std::to_string(counter));
-  const std::string err_path = scratch / ("stderr-" + std::to_string(counter++));
-  std::string command = Quote(IMBUE_CLI_PATH);
-  for (const std::string& arg : args) {
-    command.push_back(' ');
-    command.append(Quote(arg));
-  }
-  command.append(" >").append(Quote(out_path)).append(" 2>").append(Quote(err_path)).append(" </dev/null");
-  const int status = std::system(command.c_str());
-  CliResult result;
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  result.out = ReadAll(out_path);
-  result.err = ReadAll(err_path);
-  return result;
-}
+using imbue::testing::WriteAll;
 
 // A small, valid config: the spec's environment and one right-turning agent.
 const char* const kGoodConfig = R"(name = "cli-test"

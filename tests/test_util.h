@@ -1,14 +1,20 @@
 #pragma once
-// Small helpers shared by the test files: finite differences and temporary
-// directories. Nothing here comes from the library under test.
+// Small helpers shared by the test files: finite differences, temporary
+// directories, whole-file reads and writes, and running the imbue binary.
+// Nothing here comes from the library under test.
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <gtest/gtest.h>
@@ -72,5 +78,59 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+inline std::string ReadAll(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  std::stringstream out;
+  out << file.rdbuf();
+  return out.str();
+}
+
+inline void WriteAll(const std::string& path, const std::string& text) {
+  std::ofstream file(path, std::ios::binary | std::ios::trunc);
+  file << text;
+}
+
+// s in single quotes for the shell.
+inline std::string Quote(const std::string& s) {
+  std::string out(1, '\'');
+  for (char c : s) {
+    if (c == '\'') {
+      out.append("'\\''");
+    } else {
+      out.push_back(c);
+    }
+  }
+  out.push_back('\'');
+  return out;
+}
+
+struct CliResult {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+};
+
+#ifdef IMBUE_CLI_PATH
+// Runs the imbue binary with arguments (each quoted for the shell); stdout and
+// stderr are captured through files in scratch.
+inline CliResult RunCli(const std::vector<std::string>& args, const TempDir& scratch) {
+  static int counter = 0;
+  const std::string out_path = scratch / ("stdout-" + std::to_string(counter));
+  const std::string err_path = scratch / ("stderr-" + std::to_string(counter++));
+  std::string command = Quote(IMBUE_CLI_PATH);
+  for (const std::string& arg : args) {
+    command.push_back(' ');
+    command.append(Quote(arg));
+  }
+  command.append(" >").append(Quote(out_path)).append(" 2>").append(Quote(err_path)).append(" </dev/null");
+  const int status = std::system(command.c_str());
+  CliResult result;
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  result.out = ReadAll(out_path);
+  result.err = ReadAll(err_path);
+  return result;
+}
+#endif
 
 }  // namespace imbue::testing

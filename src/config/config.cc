@@ -1,6 +1,7 @@
 #include "imbue/config/config.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -27,6 +28,13 @@ std::string TypeName(const toml::node& node) {
   std::ostringstream out;
   out << node.type();
   return out.str();
+}
+
+// A number node's value. Not value<double>(): it is empty for an integer beyond
+// 2^53, which a double cannot hold exactly (every range check rejects those).
+double NumberValue(const toml::node& node) {
+  if (const toml::value<int64_t>* integer = node.as_integer()) return static_cast<double>(integer->get());
+  return node.as_floating_point()->get();
 }
 
 // Reads the keys of one table, remembers which exist, and rejects the rest.
@@ -66,7 +74,7 @@ class TableReader {
     if (node == nullptr) return;
     const std::string range = fmt::format("{}{}, {}{}", open_min ? "(" : "[", min, max, open_max ? ")" : "]");
     if (!node->is_number()) Fail(key, *node, "a number in " + range);
-    const double value = node->value<double>().value();
+    const double value = NumberValue(*node);
     const bool below = open_min ? !(value > min) : !(value >= min);
     const bool above = open_max ? !(value < max) : !(value <= max);
     if (below || above) Fail(key, *node, fmt::format("a number in {}, got {}", range, value));
@@ -100,7 +108,7 @@ class TableReader {
     std::vector<double> values;
     for (const toml::node& element : array) {
       if (!element.is_number()) Fail(key, node, expected + ", found a " + TypeName(element));
-      values.push_back(element.value<double>().value());
+      values.push_back(NumberValue(element));
     }
     if (expected_size > 0 && values.size() != expected_size) {
       Fail(key, node, fmt::format("{}, got {}", expected, values.size()));
@@ -163,12 +171,18 @@ void ReadEnv(const toml::table& table, RunConfig& config) {
     for (double v : start) {
       if (v != std::floor(v)) reader.Fail("start", *node, "two integers [x, y]");
     }
-    env.start = {static_cast<int>(start[0]), static_cast<int>(start[1])};
-    if (env.start.x < 0 || env.start.x >= env.width || env.start.y < 0 || env.start.y >= env.height) {
+    // Checked before the cast: a double outside int's range (3e9, inf) makes it undefined.
+    if (start[0] < 0 || start[0] >= env.width || start[1] < 0 || start[1] >= env.height) {
       reader.Fail("start", *node,
                   fmt::format("a cell inside the {}x{} grid (0 <= x < {}, 0 <= y < {}), got [{}, {}]", env.width,
-                              env.height, env.width, env.height, env.start.x, env.start.y));
+                              env.height, env.width, env.height, start[0], start[1]));
     }
+    env.start = {static_cast<int>(start[0]), static_cast<int>(start[1])};
+  } else if (env.start.x >= env.width || env.start.y >= env.height) {
+    // A smaller grid without a start of its own: the default start must fit it too.
+    throw ConfigError(fmt::format("'env.start' is not given and its default [{}, {}] lies outside the {}x{} grid: "
+                                  "give a start inside it",
+                                  env.start.x, env.start.y, env.width, env.height));
   }
   reader.Choice("observation", &env.observation, ParseObservationMode, {"displacement", "heading", "full"});
   reader.Choice("reward", &env.reward, ParseRewardKind, {"distance", "step"});
@@ -297,6 +311,15 @@ RunConfig ReadRunConfig(const toml::table& root) {
   return config;
 }
 
+std::string TomlString(const std::string& value) {
+  std::string quoted = "\"";
+  for (char c : value) {
+    if (c == '"' || c == '\\') quoted += '\\';
+    quoted += c;
+  }
+  return quoted + "\"";
+}
+
 // Splits "agents[1].prior" or "agents.1.prior" into {"agents", "1", "prior"}.
 std::vector<std::string> SplitKeyPath(const std::string& key) {
   std::vector<std::string> parts;
@@ -324,7 +347,14 @@ void ApplyOverride(toml::table& root, const ConfigOverride& override) {
   try {
     parsed = toml::parse("value = " + override.value);
   } catch (const toml::parse_error&) {
-    parsed = toml::table{{"value", override.value}};  // A bare word, e.g. full or gumbel.
+    // A bare word, e.g. full or gumbel, is the string it would be in quotes, checked
+    // as TOML checks strings: taken verbatim, invalid UTF-8 would reach the config.
+    try {
+      parsed = toml::parse("value = " + TomlString(override.value));
+    } catch (const toml::parse_error& error) {
+      throw ConfigError(fmt::format("--set '{}': the value is neither a TOML value nor a string: {}", override.key,
+                                    error.description()));
+    }
   }
   toml::node& value = *parsed.get("value");
 
@@ -340,10 +370,13 @@ void ApplyOverride(toml::table& root, const ConfigOverride& override) {
     }
     if (node->is_array_of_tables() && k + 2 < parts.size() && IsIndex(parts[k + 1])) {
       toml::array& array = *node->as_array();
-      const size_t index = std::stoul(parts[k + 1]);
-      if (index >= array.size()) {
+      // Digits only, but maybe more than size_t holds (std::stoul would throw): out of range too.
+      size_t index = 0;
+      const std::string& digits = parts[k + 1];
+      if (std::from_chars(digits.data(), digits.data() + digits.size(), index).ec != std::errc() ||
+          index >= array.size()) {
         throw ConfigError(fmt::format("--set '{}': '{}' has {} entries, index {} is out of range", override.key,
-                                      walked, array.size(), index));
+                                      walked, array.size(), digits));
       }
       table = array.get(index)->as_table();
       walked += "[" + parts[k + 1] + "]";
@@ -416,15 +449,6 @@ std::string TomlReal(double value) {
   std::string text = fmt::format("{}", value);
   if (text.find_first_of(".eEn") == std::string::npos) text += ".0";  // n: inf, nan
   return text;
-}
-
-std::string TomlString(const std::string& value) {
-  std::string quoted = "\"";
-  for (char c : value) {
-    if (c == '"' || c == '\\') quoted += '\\';
-    quoted += c;
-  }
-  return quoted + "\"";
 }
 
 std::string TomlReals(const std::vector<double>& values) {

@@ -137,7 +137,7 @@ bool GridNavigation::RestoreState(const EnvState& state, std::string* error) {
     return false;
   }
   if (!rng_.set_state(state.rng)) {
-    *error = "environment state: the destination generator's state is all zeros";
+    *error = "environment state: the destination generator's state is all zeros or holds a non-finite normal";
     return false;
   }
   poses_ = state.poses;

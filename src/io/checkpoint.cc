@@ -130,8 +130,8 @@ class Reader {
     Eigen::MatrixXf m;
     if (failed()) return m;
     const uint64_t limit = (bytes_.size() - offset_) / sizeof(float);
-    if (rows < 0 || cols < 0 || static_cast<uint64_t>(rows) > limit ||
-        (rows > 0 && static_cast<uint64_t>(cols) > limit / static_cast<uint64_t>(rows))) {
+    // rows * cols <= limit, without overflow; an empty matrix (either 0) needs no bytes.
+    if (rows < 0 || cols < 0 || (rows > 0 && static_cast<uint64_t>(cols) > limit / static_cast<uint64_t>(rows))) {
       Fail(fmt::format("{} declares a {}x{} matrix that does not fit the section", what, rows, cols));
       return m;
     }
@@ -204,7 +204,8 @@ class Reader {
     return true;
   }
   void CopyOut(void* to, size_t count) {
-    std::memcpy(to, bytes_.data() + offset_, count);
+    // An empty vector or matrix has a null data(), and memcpy's pointers must not be null even for 0 bytes.
+    if (count > 0) std::memcpy(to, bytes_.data() + offset_, count);
     offset_ += count;
   }
 

@@ -163,7 +163,8 @@ bool TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer, R
     log.train_returns.push_back(m.train_return);
     const std::string row = MetricsRow(m) + "\n";
     log.metrics_csv += row;
-    metrics << row;
+    // Flushed every iteration, so that metrics.csv can be watched while training.
+    metrics << row << std::flush;
     if (!m.divergence.empty()) {
       metrics.flush();
       // Nothing is written after this point: checkpoint.bin, if any, stays the last good state.
@@ -288,7 +289,7 @@ bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options,
     *error = fmt::format(
         "{}: config.toml is not the config {} was trained with (first difference: {}); restore it, or start a new "
         "run",
-        config_path, checkpoint_path, FirstDifference(config_toml, checkpoint.config_toml));
+        config_path, checkpoint_path, FirstDifference(checkpoint.config_toml, config_toml));
     return false;
   }
   Trainer trainer(config);
@@ -297,9 +298,11 @@ bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options,
     return false;
   }
   RunLog& log = checkpoint.log;
-  if (log.train_returns.size() != static_cast<size_t>(trainer.iteration()) || log.sessions < 1) {
-    *error = fmt::format("{}: its log holds {} iterations' returns, its trainer {} iterations", checkpoint_path,
-                         log.train_returns.size(), trainer.iteration());
+  constexpr int64_t kMaxSessions = int64_t{1} << 40;  // Resumes are counted; far beyond any real run's.
+  if (log.train_returns.size() != static_cast<size_t>(trainer.iteration()) || log.sessions < 1 ||
+      log.sessions > kMaxSessions) {
+    *error = fmt::format("{}: its log holds {} iterations' returns and {} sessions, its trainer {} iterations",
+                         checkpoint_path, log.train_returns.size(), log.sessions, trainer.iteration());
     return false;
   }
   if (outcome) outcome->resumed_from = trainer.iteration();

@@ -203,6 +203,13 @@ bool Trainer::RestoreState(const TrainerState& state, std::string* error) {
       *error = fmt::format("{} holds a negative step count, a non-finite moment or a negative second moment", name);
       return false;
     }
+    // Adam increments its step on every update: a count beyond what this run can make would overflow.
+    const int64_t max_updates = static_cast<int64_t>(config_.train.iterations) * config_.train.updates_per_iteration;
+    if (adam.step > max_updates) {
+      *error = fmt::format("{} holds a step count of {}, more than the {} updates a run of this config makes", name,
+                           adam.step, max_updates);
+      return false;
+    }
   }
   const ReplayState& replay = state.replay;
   if (replay.capacity != replay_.capacity() || replay.size < 0 || replay.size > replay.capacity || replay.next < 0 ||
@@ -220,6 +227,13 @@ bool Trainer::RestoreState(const TrainerState& state, std::string* error) {
     *error = fmt::format("replay buffer: its matrices do not have the config's rows ({} agents) and {} columns", n,
                          replay.size);
     return false;
+  }
+  for (const Eigen::MatrixXf* m : {&replay.observations, &replay.actions, &replay.rewards, &replay.next_observations,
+                                   &replay.next_arrived}) {
+    if (!AllFinite(m->data(), m->size())) {
+      *error = "replay buffer: holds a non-finite value";
+      return false;
+    }
   }
   const int64_t capacity = replay_.capacity();
   const int64_t iterations = config_.train.iterations;
@@ -240,13 +254,17 @@ bool Trainer::RestoreState(const TrainerState& state, std::string* error) {
   }
   GridNavigation env = env_, test_env = test_env_;
   std::string env_error;
-  if (!env.RestoreState(state.env, &env_error) || !test_env.RestoreState(state.test_env, &env_error)) {
-    *error = env_error;
+  if (!env.RestoreState(state.env, &env_error)) {
+    *error = "training " + env_error;
+    return false;
+  }
+  if (!test_env.RestoreState(state.test_env, &env_error)) {
+    *error = "testing " + env_error;
     return false;
   }
   Rng noise = noise_rng_, sample = sample_rng_;
   if (!noise.set_state(state.noise_rng) || !sample.set_state(state.sample_rng)) {
-    *error = "an exploration or sampling generator's state is all zeros";
+    *error = "an exploration or sampling generator's state is all zeros or holds a non-finite pending normal";
     return false;
   }
 

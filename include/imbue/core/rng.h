@@ -80,10 +80,12 @@ class Rng {
     s.has_spare_normal = has_spare_normal_;
     return s;
   }
-  // xoshiro's all-zero state is a fixed point (it would emit zeros forever); a
-  // checkpoint never holds it, so it is refused.
+  // xoshiro's all-zero state is a fixed point (it would emit zeros forever) and
+  // a pending normal is finite: a checkpoint never holds anything else, so
+  // anything else is refused.
   bool set_state(const RngState& s) {
     if ((s.words[0] | s.words[1] | s.words[2] | s.words[3]) == 0) return false;
+    if (s.has_spare_normal && !std::isfinite(s.spare_normal)) return false;
     for (int k = 0; k < 4; ++k) state_[k] = s.words[k];
     spare_normal_ = s.spare_normal;
     has_spare_normal_ = s.has_spare_normal;
