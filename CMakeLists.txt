@@ -6,6 +6,7 @@ option(IMBUE_BUILD_BENCHMARKS "Build the Google Benchmark suite" OFF)
 option(IMBUE_OPENMP "Use OpenMP threads (Eigen's products, agents side by side)" ON)
 option(IMBUE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(IMBUE_NATIVE "Tune for this CPU (-march=native); the binary may not run elsewhere" OFF)
+option(IMBUE_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -77,4 +78,12 @@ endif()
 
 if(IMBUE_BUILD_BENCHMARKS)
   add_subdirectory(bench)
+endif()
+
+if(IMBUE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "IMBUE_FUZZ needs clang for libFuzzer, found ${CMAKE_CXX_COMPILER_ID}: "
+                        "configure with CC=clang CXX=clang++ in a fresh build directory")
+  endif()
+  add_subdirectory(fuzz)
 endif()
