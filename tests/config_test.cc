@@ -3,6 +3,8 @@
 
 #include "imbue/config/config.h"
 
+#include <iostream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -470,6 +472,49 @@ TEST(ConfigToml, WritesShortestRoundTripNumbers) {
   ASSERT_TRUE(back.config) << back.error;
   EXPECT_EQ(back.config->algo.kl_floor, 1e-10);
   EXPECT_EQ(back.config->agents[0].prior, r.config->agents[0].prior);
+}
+
+// Every key the resolved config has, taken from RunConfigToToml itself so that
+// a key added later is covered too: a wrong type, -1 and 1e12 are each
+// rejected with a message naming the key. (algo.gradient_clip takes any
+// non-negative norm, so 1e12 is a valid, if useless, clip.)
+TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
+  const ConfigResult preset = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/paper-dual.toml");
+  ASSERT_TRUE(preset.config) << preset.error;
+  const std::string text = RunConfigToToml(*preset.config);
+  std::istringstream lines(text);
+  std::string line, table;
+  int agent = -1, keys = 0, rejections = 0;
+  while (std::getline(lines, line)) {
+    if (line.empty()) continue;
+    if (line == "[[agents]]") {
+      table = "agents[" + std::to_string(++agent) + "]";
+      continue;
+    }
+    if (line.front() == '[') {
+      table = line.substr(1, line.size() - 2);
+      continue;
+    }
+    const std::string name = line.substr(0, line.find(" = "));
+    const std::string value = line.substr(line.find(" = ") + 3);
+    const std::string key = table.empty() ? name : table + "." + name;
+    ++keys;
+    std::vector<std::string> bad_values;
+    if (value.front() == '"') {
+      bad_values = {"5"};
+    } else {
+      bad_values = {"\"word\"", "-1"};
+      if (key != "algo.gradient_clip") bad_values.push_back("1e12");
+    }
+    for (const std::string& bad : bad_values) {
+      SCOPED_TRACE(key + " = " + bad);
+      const std::string error = ParseError(text, {{key, bad}});
+      EXPECT_NE(error.find(key), std::string::npos) << error;
+      ++rejections;
+    }
+  }
+  EXPECT_EQ(keys, 39);  // Every key of a two-agent config; update when one is added.
+  std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 
 }  // namespace
