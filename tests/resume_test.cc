@@ -11,6 +11,7 @@
 #include <limits>
 #include <map>
 #include <sstream>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -48,6 +49,9 @@ struct ResumeCase {
   std::string preset;
   std::vector<ConfigOverride> overrides;
 };
+
+// gtest prints a parameter in test listings: its name, not its bytes.
+void PrintTo(const ResumeCase& c, std::ostream* out) { *out << c.name; }
 
 std::vector<ResumeCase> ResumeCases() {
   return {
