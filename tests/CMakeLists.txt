@@ -49,3 +49,9 @@ add_test(NAME kill_resume
           --set train.iterations=40 train.checkpoint_interval=3 algo.hidden_width=64
           --trials 6 --signal-trials 2 --seed 7 --work ${CMAKE_CURRENT_BINARY_DIR}/kill-resume)
 set_tests_properties(kill_resume PROPERTIES TIMEOUT 300)
+
+# A disk that fills mid-run (a 2 MB tmpfs; skipped where it cannot be mounted).
+add_test(NAME disk_full
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.sh $<TARGET_FILE:imbue_cli>
+          ${PROJECT_SOURCE_DIR}/configs/paper-single.toml)
+set_tests_properties(disk_full PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)
