@@ -30,6 +30,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 
 add_library(imbue
+  src/core/thread_team.cc
   src/env/grid_navigation.cc
   src/replay/replay_buffer.cc
   src/algo/exploration.cc

@@ -1,27 +1,12 @@
 #include "imbue/algo/maddpg.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
 namespace imbue {
-namespace {
-
-// Runs f(0..n-1), on `threads` OpenMP threads when there is more than one of
-// each. The serial path never enters a parallel region: even one whose if()
-// clause is false costs libgomp a heap allocation.
-template <class F>
-void ForEachAgent(int n, int threads, F&& f) {
-  if (threads > 1 && n > 1) {
-#pragma omp parallel for num_threads(threads) schedule(static)
-    for (int i = 0; i < n; ++i) f(i);
-  } else {
-    for (int i = 0; i < n; ++i) f(i);
-  }
-}
-
-}  // namespace
 
 const char* RegularizerKindName(RegularizerKind kind) {
   switch (kind) {
@@ -56,7 +41,11 @@ bool ParseOtherActions(const std::string& name, OtherActions* other) {
 
 Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents, int observation_size,
                int num_actions, uint64_t seed)
-    : config_(config), observation_size_(observation_size), num_actions_(num_actions) {
+    : config_(config),
+      observation_size_(observation_size),
+      num_actions_(num_actions),
+      // More threads than agents would have nothing to do.
+      agent_team_(std::max(1, std::min(config.agent_threads, static_cast<int>(agents.size())))) {
   const int n = static_cast<int>(agents.size());
   if (n < 1) throw std::invalid_argument("Maddpg: no agents");
   Rng init_rng(seed);
@@ -104,7 +93,7 @@ void Maddpg::Act(const Eigen::MatrixXf& observations, Eigen::MatrixXf& distribut
   act_workspaces_.resize(num_agents());
   // Batch-1 inference is bound by reading the weights; the agents' actors are
   // read side by side when agent threads are allowed.
-  ForEachAgent(num_agents(), config_.agent_threads, [&](int i) {
+  agent_team_.ForEach(num_agents(), [&](int i) {
     ActWorkspace& w = act_workspaces_[i];
     w.observation = observations.col(i);
     agents_[i].actor.Infer(w.observation, w.distribution, w.scratch_a, w.scratch_b);
@@ -133,7 +122,7 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
   // agents' actor steps see: once per batch for all agents. Agent i's own rows
   // are overwritten by mu_i(o_i) in its actor step, so one agent needs none.
   const bool current_actions = config_.other_actions == OtherActions::kCurrentPolicies && n > 1;
-  ForEachAgent(n, config_.agent_threads, [&](int j) {
+  agent_team_.ForEach(n, [&](int j) {
     AgentWorkspace& w = workspaces_[j];
     agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
                                   w.actions, w.scratch_a, w.scratch_b);
@@ -147,7 +136,7 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
 
   // Each agent's step touches only its own networks and workspace, so the agents
   // can run in parallel with results identical to running them in order.
-  ForEachAgent(n, config_.agent_threads, [&](int i) { UpdateAgent(i, batch, stats[i]); });
+  agent_team_.ForEach(n, [&](int i) { UpdateAgent(i, batch, stats[i]); });
 }
 
 void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat) {

@@ -11,6 +11,7 @@
 
 #include "imbue/algo/losses.h"
 #include "imbue/algo/regularizer.h"
+#include "imbue/core/thread_team.h"
 #include "imbue/nn/adam.h"
 #include "imbue/nn/mlp.h"
 #include "imbue/replay/replay_buffer.h"
@@ -42,7 +43,7 @@ struct MaddpgConfig {
   nn::AdamConfig critic_optimizer = {0.06};
   int batch_size = 256;
   double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
-  int agent_threads = 1;      // Threads running the agents' steps side by side (needs OpenMP).
+  int agent_threads = 1;      // Threads running the agents' steps side by side.
   double gradient_clip = 0.0;  // Max L2 norm of each network's gradient per step; 0 = no clipping.
 };
 
@@ -98,6 +99,7 @@ class Maddpg {
   int observation_size_;
   int num_actions_;
   std::vector<MaddpgAgent> agents_;
+  ThreadTeam agent_team_;  // Runs the agents' independent steps side by side.
 
   // One agent's reusable buffers: no allocation once the batch shape is known.
   struct AgentWorkspace {
