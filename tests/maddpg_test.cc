@@ -5,6 +5,7 @@
 #include "imbue/algo/maddpg.h"
 
 #include <cmath>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -152,6 +153,63 @@ TEST(Maddpg, ArrivedTransitionsDoNotBootstrap) {
   c.Update(batch, sa);
   d.Update(batch, sb);
   EXPECT_NE(c.agent(0).critic.parameters(), d.agent(0).critic.parameters());
+}
+
+// Two agents, by hand: agent i's critic sees o, a from the batch and mu'(o');
+// its actor step sees the other agent's action from the batch ("replay") or
+// from the other's actor before this update ("current"), on one or two threads.
+TEST(Maddpg, TwoAgentUpdateIsAlgorithmOneForEachAgent) {
+  for (const OtherActions other : {OtherActions::kCurrentPolicies, OtherActions::kReplay}) {
+    for (const int threads : {1, 2}) {
+      MaddpgConfig config = Config();
+      config.other_actions = other;
+      config.agent_threads = threads;
+      const std::vector<AgentSpec> specs = {AgentSpec{{0.0, 0.6, 0.4}, 2.0}, AgentSpec{{0.4, 0.6, 0.0}, 0.5}};
+      Maddpg maddpg(config, specs, 2, 3, 21);
+      for (int i = 0; i < 2; ++i) maddpg.agent(i).target_critic.parameters().array() += 0.03f * (i + 1);
+      const ReplayBatch batch = Batch(2, 2, 16, 22);
+      const std::string label = std::string(OtherActionsName(other)) + ", threads " + std::to_string(threads);
+
+      MaddpgAgent a[2] = {maddpg.agent(0), maddpg.agent(1)};
+      Eigen::MatrixXf next_input(10, 16), input(10, 16), actor_input(10, 16);
+      next_input.topRows(4) = batch.next_observations;
+      input << batch.observations, batch.actions;
+      actor_input = input;
+      for (int j = 0; j < 2; ++j) {
+        next_input.middleRows(4 + 3 * j, 3) = a[j].target_actor.Forward(batch.next_observations.middleRows(2 * j, 2));
+        if (other == OtherActions::kCurrentPolicies) {
+          actor_input.middleRows(4 + 3 * j, 3) = a[j].actor.Forward(batch.observations.middleRows(2 * j, 2));
+        }
+      }
+      std::vector<AgentUpdateStats> stats;
+      maddpg.Update(batch, stats);
+      ASSERT_EQ(stats.size(), 2u);
+      for (int i = 0; i < 2; ++i) {
+        const Eigen::MatrixXf next_q = a[i].target_critic.Forward(next_input);
+        Eigen::MatrixXf y(1, 16);
+        for (int b = 0; b < 16; ++b) {
+          y(0, b) = 0.5f * batch.rewards(i, b) + 0.9f * (1.0f - batch.next_arrived(i, b)) * next_q(0, b);
+        }
+        LossScratch<float> scratch;
+        a[i].critic.ZeroGradients();
+        const float critic_loss = CriticTdLoss(a[i].critic, input, y, scratch);
+        a[i].critic_optimizer.Step(a[i].critic.parameters(), a[i].critic.gradients());
+        a[i].actor.ZeroGradients();
+        Eigen::MatrixXf own_input = actor_input;
+        const ActorLossValue actor_loss =
+            ActorLoss(a[i].actor, a[i].critic, batch.observations.middleRows(2 * i, 2), own_input, 4 + 3 * i,
+                      config.regularizer, a[i].prior, static_cast<float>(specs[i].lambda), 1e-3f, scratch);
+        a[i].actor_optimizer.Step(a[i].actor.parameters(), a[i].actor.gradients());
+
+        const MaddpgAgent& got = maddpg.agent(i);
+        SCOPED_TRACE(label + ", agent " + std::to_string(i));
+        ExpectClose(got.critic.parameters(), a[i].critic.parameters(), "critic");
+        ExpectClose(got.actor.parameters(), a[i].actor.parameters(), "actor");
+        EXPECT_NEAR(stats[i].critic_loss, critic_loss, 1e-5 * std::max(1.0f, critic_loss));
+        EXPECT_NEAR(stats[i].actor_loss, actor_loss.total, 1e-5 * std::max(1.0, std::abs(actor_loss.total)));
+      }
+    }
+  }
 }
 
 TEST(Maddpg, TwoAgentUpdateTouchesBothAndStaysFinite) {

@@ -128,18 +128,19 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
                                   w.actions, w.scratch_a, w.scratch_b);
     next_critic_input_.middleRows(obs_rows + j * m, m) = w.actions;
     if (current_actions) {
-      agents_[j].actor.Infer(batch.observations.middleRows(j * observation_size_, observation_size_), w.actions,
-                             w.scratch_a, w.scratch_b);
-      actor_input_.middleRows(obs_rows + j * m, m) = w.actions;
+      // A caching Forward: agent j's own actor step reuses it (the actor is
+      // unchanged until then), which saves one w x w product per agent.
+      actor_input_.middleRows(obs_rows + j * m, m) =
+          agents_[j].actor.Forward(batch.observations.middleRows(j * observation_size_, observation_size_));
     }
   });
 
   // Each agent's step touches only its own networks and workspace, so the agents
   // can run in parallel with results identical to running them in order.
-  agent_team_.ForEach(n, [&](int i) { UpdateAgent(i, batch, stats[i]); });
+  agent_team_.ForEach(n, [&](int i) { UpdateAgent(i, batch, current_actions, stats[i]); });
 }
 
-void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat) {
+void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_done, AgentUpdateStats& stat) {
   const int m = num_actions_;
   const int obs_rows = num_agents() * observation_size_;
   const float gamma = static_cast<float>(config_.gamma);
@@ -171,7 +172,8 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat
   w.actor_input = actor_input_;
   const ActorLossValue actor_loss =
       ActorLoss(agent.actor, agent.critic, observation, w.actor_input, obs_rows + i * m, config_.regularizer,
-                agent.prior, static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), w.loss);
+                agent.prior, static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), w.loss,
+                actor_forward_done ? ActorForward::kReuseLast : ActorForward::kRun);
   stat.mean_action = agent.actor.output().rowwise().mean();
   stat.actor_loss = actor_loss.total;
   stat.regularizer_loss = actor_loss.penalty;

@@ -30,15 +30,14 @@ int64_t MaddpgUpdateFlops(const Maddpg& maddpg, int64_t batch) {
   const int n = maddpg.num_agents();
   const nn::MlpShape& actor = maddpg.agent(0).actor.shape();
   const nn::MlpShape& critic = maddpg.agent(0).critic.shape();
-  int64_t flops = n * ForwardFlops(actor, batch);  // Target actions.
-  if (maddpg.config().other_actions == OtherActions::kCurrentPolicies && n > 1) {
-    flops += n * ForwardFlops(actor, batch);  // The other agents' current actions.
-  }
-  const int64_t per_agent = ForwardFlops(critic, batch)                              // target critic
+  // Every agent's current actions mu_j(o_j), needed by the others' actor
+  // steps, are the forward pass its own actor step reuses: one forward either way.
+  const int64_t per_agent = ForwardFlops(actor, batch)                               // target actions
+                            + ForwardFlops(critic, batch)                              // target critic
                             + ForwardFlops(critic, batch) + BackwardFlops(critic, batch, true, false)  // critic step
                             + ForwardFlops(actor, batch) + BackwardFlops(actor, batch, true, false)    // actor step
                             + ForwardFlops(critic, batch) + BackwardFlops(critic, batch, false, true);  // dQ/da
-  return flops + n * per_agent;
+  return n * per_agent;
 }
 
 }  // namespace imbue

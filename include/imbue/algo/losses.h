@@ -41,12 +41,19 @@ struct ActorLossValue {
 // critic_input [critic_input, B] holds all observations and the other agents'
 // actions; rows [action_row, action_row + M) are overwritten with mu_i(o_i).
 // Only the actor receives parameter gradients: the critic runs an input-only
-// backward. Writes the batch of mu_i into *actions_out when given.
+// backward.
+//
+// kReuseLast skips the actor's forward pass: the caller promises that the
+// actor's last Forward was on this observation with its current parameters
+// (MADDPG computes mu_i(o_i) once for the other agents' steps anyway).
+enum class ActorForward { kRun, kReuseLast };
+
 template <class S, class O>
 ActorLossValue ActorLoss(nn::BasicMlp<S>& actor, nn::BasicMlp<S>& critic, const O& observation,
                          nn::Matrix<S>& critic_input, Eigen::Index action_row, RegularizerKind kind,
-                         const nn::Vector<S>& prior, S lambda, S kl_floor, LossScratch<S>& scratch) {
-  const nn::Matrix<S>& mu = actor.Forward(observation);
+                         const nn::Vector<S>& prior, S lambda, S kl_floor, LossScratch<S>& scratch,
+                         ActorForward forward = ActorForward::kRun) {
+  const nn::Matrix<S>& mu = forward == ActorForward::kRun ? actor.Forward(observation) : actor.output();
   const Eigen::Index actions = mu.rows();
   critic_input.middleRows(action_row, actions) = mu;
   const nn::Matrix<S>& q = critic.Forward(critic_input);

@@ -111,7 +111,8 @@ class Maddpg {
     LossScratch<float> loss;
   };
 
-  void UpdateAgent(int i, const ReplayBatch& batch, AgentUpdateStats& stat);
+  // actor_forward_done: the actor's last Forward was mu_i(o_i) on this batch.
+  void UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_done, AgentUpdateStats& stat);
 
   std::vector<AgentWorkspace> workspaces_;
   Eigen::MatrixXf critic_input_;       // [N*obs + N*M, B]: o, a from the batch.
