@@ -100,6 +100,14 @@ TEST(Allocation, NoHeapAllocationInsideAnIteration) {
   }
 }
 
+TEST(Allocation, NoHeapAllocationWithTheBatchSplit) {
+  for (const std::string threads : {"2", "3"}) {
+    Trainer trainer(Preset("paper-single", {{"algo.hidden_width", "64"}, {"train.batch_threads", threads}}));
+    AllocationsDuring(trainer, 12);
+    EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << threads << " batch threads";
+  }
+}
+
 TEST(Allocation, NoHeapAllocationWithAgentsInParallel) {
   Trainer trainer(Preset("paper-dual", {{"algo.hidden_width", "64"}, {"train.agent_threads", "2"}}));
   AllocationsDuring(trainer, 12);

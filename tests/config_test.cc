@@ -65,6 +65,7 @@ updates_per_iteration = 3
 test_interval = 7
 test_episodes = 4
 threads = 2
+batch_threads = 3
 )";
 
 // The smallest valid config: one agent with a prior.
@@ -142,6 +143,8 @@ void ExpectEqualConfigs(const RunConfig& a, const RunConfig& b) {
   EXPECT_EQ(a.train.test_interval, b.train.test_interval);
   EXPECT_EQ(a.train.test_episodes, b.train.test_episodes);
   EXPECT_EQ(a.train.threads, b.train.threads);
+  EXPECT_EQ(a.algo.agent_threads, b.algo.agent_threads);
+  EXPECT_EQ(a.algo.batch_threads, b.algo.batch_threads);
 }
 
 TEST(Config, ParsesEveryKey) {
@@ -184,6 +187,7 @@ TEST(Config, ParsesEveryKey) {
   EXPECT_EQ(c.train.test_interval, 7);
   EXPECT_EQ(c.train.test_episodes, 4);
   EXPECT_EQ(c.train.threads, 2);
+  EXPECT_EQ(c.algo.batch_threads, 3);
 }
 
 TEST(Config, DefaultsFollowTheSpec) {
@@ -352,6 +356,20 @@ TEST(Config, OtherRangeChecksNameTheirKeys) {
   }
 }
 
+TEST(Config, BatchThreadsNeedOneAgentThreadAndAPerStateRegularizer) {
+  const std::string both = ParseError(With("train", "batch_threads = 2\nagent_threads = 2") +
+                                      "[algo]\nregularizer = \"per_state_kl\"\n");
+  EXPECT_NE(both.find("train.batch_threads"), std::string::npos) << both;
+  EXPECT_NE(both.find("train.agent_threads"), std::string::npos) << both;
+  const std::string batch_mean = ParseError(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"batch_mean_l2\"\n");
+  EXPECT_NE(batch_mean.find("train.batch_threads"), std::string::npos) << batch_mean;
+  EXPECT_NE(batch_mean.find("algo.regularizer"), std::string::npos) << batch_mean;
+  const RunConfig ok = ParseOk(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"per_state_l2\"\n");
+  EXPECT_EQ(ok.algo.batch_threads, 2);
+  const std::string zero = ParseError(With("train", "batch_threads = 0"));
+  EXPECT_NE(zero.find("train.batch_threads"), std::string::npos) << zero;
+}
+
 TEST(Config, SigmaMustNotGrow) {
   const std::string error = ParseError(With("explore", "sigma_start = 0.1\nsigma_end = 0.5"));
   EXPECT_NE(error.find("sigma_end"), std::string::npos) << error;
@@ -513,7 +531,7 @@ TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
       ++rejections;
     }
   }
-  EXPECT_EQ(keys, 39);  // Every key of a two-agent config; update when one is added.
+  EXPECT_EQ(keys, 40);  // Every key of a two-agent config; update when one is added.
   std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 

@@ -162,3 +162,28 @@ TEST(Determinism, AgentThreadsGiveTheSameRunAsOneThread) {
 
 }  // namespace
 }  // namespace imbue
+
+namespace imbue {
+namespace {
+
+// A split batch sums in another order than the whole one, but the same split
+// twice gives the same bits, and the run stays close to the unsplit one.
+TEST(Determinism, BatchThreadsRepeatBitForBit) {
+  RunConfig config = SmallConfig(9, 1);
+  config.algo.regularizer = RegularizerKind::kPerStateKl;
+  for (const int threads : {2, 3}) {
+    RunConfig split = config;
+    split.algo.batch_threads = threads;
+    Trainer a(split), b(split), whole(config);
+    for (int it = 0; it < split.train.iterations; ++it) ExpectSameMetrics(a.RunIteration(), b.RunIteration());
+    for (int it = 0; it < config.train.iterations; ++it) whole.RunIteration();
+    const auto pa = Parameters(a), pb = Parameters(b), pw = Parameters(whole);
+    for (size_t k = 0; k < pa.size(); ++k) {
+      EXPECT_TRUE(SameFloats(pa[k], pb[k])) << threads << " threads, network " << k;
+      EXPECT_FALSE(SameFloats(pa[k], pw[k])) << threads << " threads, network " << k << ": no split happened";
+    }
+  }
+}
+
+}  // namespace
+}  // namespace imbue

@@ -212,6 +212,70 @@ TEST(Maddpg, TwoAgentUpdateIsAlgorithmOneForEachAgent) {
   }
 }
 
+// Splitting the batch over threads (batch_threads) sums the same per-sample
+// terms in another order: the parameters, losses and mean actions must match
+// the whole-batch update to float rounding, for uneven parts, clipping, one
+// and two agents and both per-state regularizers.
+TEST(Maddpg, SplitBatchUpdateMatchesTheWholeBatch) {
+  for (const RegularizerKind regularizer : {RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl}) {
+    for (const int agents : {1, 2}) {
+      for (const int threads : {2, 3}) {
+        for (const double clip : {0.0, 0.05}) {
+          MaddpgConfig config = Config();
+          config.regularizer = regularizer;
+          config.gradient_clip = clip;
+          std::vector<AgentSpec> specs = {AgentSpec{{0.0, 0.6, 0.4}, 2.0}};
+          if (agents == 2) specs.push_back(AgentSpec{{0.4, 0.6, 0.0}, 0.5});
+          Maddpg whole(config, specs, 2, 3, 31);
+          config.batch_threads = threads;
+          Maddpg split(config, specs, 2, 3, 31);
+          ASSERT_EQ(whole.agent(0).actor.parameters(), split.agent(0).actor.parameters());
+          std::vector<AgentUpdateStats> whole_stats, split_stats;
+          for (int k = 0; k < 3; ++k) {
+            const ReplayBatch batch = Batch(agents, 2, 16, 40 + k);
+            whole.Update(batch, whole_stats);
+            split.Update(batch, split_stats);
+          }
+          SCOPED_TRACE(std::string(RegularizerKindName(regularizer)) + ", " + std::to_string(agents) +
+                       " agent(s), " + std::to_string(threads) + " threads, clip " + std::to_string(clip));
+          ASSERT_EQ(split_stats.size(), static_cast<size_t>(agents));
+          for (int i = 0; i < agents; ++i) {
+            ExpectClose(split.agent(i).actor.parameters(), whole.agent(i).actor.parameters(), "actor");
+            ExpectClose(split.agent(i).critic.parameters(), whole.agent(i).critic.parameters(), "critic");
+            ExpectClose(split.agent(i).target_actor.parameters(), whole.agent(i).target_actor.parameters(),
+                        "target actor");
+            ExpectClose(split.agent(i).target_critic.parameters(), whole.agent(i).target_critic.parameters(),
+                        "target critic");
+            EXPECT_EQ(split.agent(i).actor_optimizer.step(), 3);
+            EXPECT_EQ(split.agent(i).critic_optimizer.step(), 3);
+            EXPECT_NEAR(split_stats[i].critic_loss, whole_stats[i].critic_loss,
+                        1e-5 * std::max(1.0, whole_stats[i].critic_loss));
+            EXPECT_NEAR(split_stats[i].actor_loss, whole_stats[i].actor_loss,
+                        1e-5 * std::max(1.0, std::abs(whole_stats[i].actor_loss)));
+            EXPECT_NEAR(split_stats[i].regularizer_loss, whole_stats[i].regularizer_loss,
+                        1e-5 * std::max(1.0, whole_stats[i].regularizer_loss));
+            ExpectClose(split_stats[i].mean_action, whole_stats[i].mean_action, "mean action");
+            EXPECT_TRUE(split_stats[i].divergence.empty()) << split_stats[i].divergence;
+          }
+          // The split changes the last bits only: it must not be the identity
+          // on the update (a split that skipped a part would also differ).
+          EXPECT_NE(split.agent(0).critic.parameters(), Maddpg(config, specs, 2, 3, 31).agent(0).critic.parameters());
+        }
+      }
+    }
+  }
+}
+
+TEST(Maddpg, SplitBatchRefusesWhatItCannotSplit) {
+  MaddpgConfig config = Config();
+  config.batch_threads = 2;
+  config.agent_threads = 2;
+  EXPECT_THROW(Maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}}, 2, 3, 1), std::invalid_argument);
+  config.agent_threads = 1;
+  config.regularizer = RegularizerKind::kBatchMeanL2;
+  EXPECT_THROW(Maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}}, 2, 3, 1), std::invalid_argument);
+}
+
 TEST(Maddpg, TwoAgentUpdateTouchesBothAndStaysFinite) {
   const MaddpgConfig config = Config();
   Maddpg maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}, AgentSpec{{0.4, 0.6, 0.0}, 2.0}}, 2, 3, 5);

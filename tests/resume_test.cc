@@ -59,6 +59,7 @@ std::vector<ResumeCase> ResumeCases() {
       {"SingleGumbel", "paper-single.toml", {{"explore.kind", "gumbel"}}},
       // 40 transitions: the ring wraps during iteration 3, mid-iteration.
       {"SingleReplayWraps", "paper-single.toml", {{"replay.capacity", "40"}}},
+      {"SingleBatchThreads", "paper-single.toml", {{"train.batch_threads", "2"}}},
       {"DualTwoAgentThreads", "paper-dual.toml", {{"train.agent_threads", "2"}}},
       {"DualGumbelExecutedReplayWraps",
        "paper-dual.toml",

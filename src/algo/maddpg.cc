@@ -45,9 +45,16 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
       observation_size_(observation_size),
       num_actions_(num_actions),
       // More threads than agents would have nothing to do.
-      agent_team_(std::max(1, std::min(config.agent_threads, static_cast<int>(agents.size())))) {
+      agent_team_(std::max({1, std::min(config.agent_threads, static_cast<int>(agents.size())),
+                            config.batch_threads})) {
   const int n = static_cast<int>(agents.size());
   if (n < 1) throw std::invalid_argument("Maddpg: no agents");
+  if (config.batch_threads > 1 && config.agent_threads > 1) {
+    throw std::invalid_argument("Maddpg: batch_threads and agent_threads cannot both exceed 1");
+  }
+  if (config.batch_threads > 1 && config.regularizer == RegularizerKind::kBatchMeanL2) {
+    throw std::invalid_argument("Maddpg: batch_threads > 1 needs a per-state regularizer");
+  }
   Rng init_rng(seed);
   const nn::MlpShape actor_shape = {observation_size, config.hidden_width, config.hidden_layers,
                                     num_actions, nn::OutputActivation::kSoftmax};
@@ -69,6 +76,15 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
     agent.actor_optimizer = nn::Adam(config.actor_optimizer, agent.actor.num_parameters());
     agent.critic_optimizer = nn::Adam(config.critic_optimizer, agent.critic.num_parameters());
     agents_.push_back(std::move(agent));
+  }
+  if (config.batch_threads > 1) {
+    parts_.resize(config.batch_threads);
+    for (int p = 1; p < config.batch_threads; ++p) {
+      for (const MaddpgAgent& agent : agents_) {
+        parts_[p].actors.push_back(agent.actor);
+        parts_[p].critics.push_back(agent.critic);
+      }
+    }
   }
 }
 
@@ -122,6 +138,10 @@ void Maddpg::Update(const ReplayBatch& batch, std::vector<AgentUpdateStats>& sta
   // agents' actor steps see: once per batch for all agents. Agent i's own rows
   // are overwritten by mu_i(o_i) in its actor step, so one agent needs none.
   const bool current_actions = config_.other_actions == OtherActions::kCurrentPolicies && n > 1;
+  if (!parts_.empty()) {
+    UpdateSplit(batch, current_actions, stats);
+    return;
+  }
   agent_team_.ForEach(n, [&](int j) {
     AgentWorkspace& w = workspaces_[j];
     agents_[j].target_actor.Infer(batch.next_observations.middleRows(j * observation_size_, observation_size_),
@@ -185,6 +205,155 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
 
   nn::SoftUpdate(agent.actor, tau, agent.target_actor);
   nn::SoftUpdate(agent.critic, tau, agent.target_critic);
+}
+
+namespace {
+
+// Part p of `parts` over b columns: [begin, begin + count).
+struct ColumnRange {
+  Eigen::Index begin;
+  Eigen::Index count;
+};
+ColumnRange PartColumns(Eigen::Index b, int p, int parts) {
+  const Eigen::Index begin = b * p / parts;
+  return {begin, b * (p + 1) / parts - begin};
+}
+
+}  // namespace
+
+void Maddpg::UpdateSplit(const ReplayBatch& batch, bool current_actions, std::vector<AgentUpdateStats>& stats) {
+  const int n = num_agents();
+  const int m = num_actions_;
+  const int obs_rows = n * observation_size_;
+  const Eigen::Index b = batch.observations.cols();
+  const int parts = static_cast<int>(std::min<Eigen::Index>(static_cast<Eigen::Index>(parts_.size()), b));
+  // Target actions (and the current ones the other agents' actor steps see),
+  // column range by column range; Infer leaves the networks untouched, so the
+  // parts share them.
+  agent_team_.ForEach(parts, [&](int p) {
+    const ColumnRange cols = PartColumns(b, p, parts);
+    AgentWorkspace& w = parts_[p].workspace;
+    for (int j = 0; j < n; ++j) {
+      agents_[j].target_actor.Infer(
+          batch.next_observations.block(j * observation_size_, cols.begin, observation_size_, cols.count), w.actions,
+          w.scratch_a, w.scratch_b);
+      next_critic_input_.block(obs_rows + j * m, cols.begin, m, cols.count) = w.actions;
+      if (current_actions) {
+        agents_[j].actor.Infer(
+            batch.observations.block(j * observation_size_, cols.begin, observation_size_, cols.count), w.actions,
+            w.scratch_a, w.scratch_b);
+        actor_input_.block(obs_rows + j * m, cols.begin, m, cols.count) = w.actions;
+      }
+    }
+  });
+  for (int i = 0; i < n; ++i) UpdateAgentSplit(i, batch, parts, stats[i]);
+}
+
+void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentUpdateStats& stat) {
+  const int m = num_actions_;
+  const int obs_rows = num_agents() * observation_size_;
+  const float gamma = static_cast<float>(config_.gamma);
+  const float tau = static_cast<float>(config_.tau);
+  const float reward_scale = static_cast<float>(config_.reward_scale);
+  MaddpgAgent& agent = agents_[i];
+  const Eigen::Index b = batch.observations.cols();
+  auto critic_of = [&](int p) -> nn::Mlp& { return p == 0 ? agent.critic : parts_[p].critics[i]; };
+  auto actor_of = [&](int p) -> nn::Mlp& { return p == 0 ? agent.actor : parts_[p].actors[i]; };
+  // Part p's losses are means over its own columns: weighting them by their
+  // share of the batch gives the whole batch's mean and its gradient.
+  auto share = [&](int p) { return static_cast<float>(PartColumns(b, p, parts).count) / static_cast<float>(b); };
+  stat.divergence.clear();
+  auto guard = [&](bool finite, const char* what) {
+    if (!finite && stat.divergence.empty()) stat.divergence = fmt::format("agent {} {}", i, what);
+  };
+
+  // Critic step, and the actor's forward pass, which does not depend on it.
+  agent_team_.ForEach(parts, [&](int p) {
+    const ColumnRange cols = PartColumns(b, p, parts);
+    BatchPart& part = parts_[p];
+    AgentWorkspace& w = part.workspace;
+    nn::Mlp& critic = critic_of(p);
+    nn::Mlp& actor = actor_of(p);
+    if (p > 0) {
+      critic.parameters() = agent.critic.parameters();
+      actor.parameters() = agent.actor.parameters();
+    }
+    critic.ZeroGradients();
+    actor.ZeroGradients();
+    agent.target_critic.Infer(next_critic_input_.middleCols(cols.begin, cols.count), w.target_q, w.scratch_a,
+                              w.scratch_b);
+    w.td_target = reward_scale * batch.rewards.block(i, cols.begin, 1, cols.count) +
+                  gamma * ((1.0f - batch.next_arrived.block(i, cols.begin, 1, cols.count).array()) *
+                           w.target_q.array())
+                              .matrix();
+    part.critic_loss = CriticTdLoss(critic, critic_input_.middleCols(cols.begin, cols.count), w.td_target, w.loss);
+    actor.Forward(batch.observations.block(i * observation_size_, cols.begin, observation_size_, cols.count));
+  });
+  stat.critic_loss = share(0) * parts_[0].critic_loss;
+  for (int p = 1; p < parts; ++p) stat.critic_loss += share(p) * parts_[p].critic_loss;
+  guard(std::isfinite(stat.critic_loss), "critic loss");
+  ApplyGradients(agent.critic, agent.critic_optimizer, parts, share, [&](int p) -> nn::Mlp& { return critic_of(p); },
+                 guard, "critic gradient", "critic parameters");
+
+  // Actor step on the updated critic, reusing each part's actor forward.
+  agent_team_.ForEach(parts, [&](int p) {
+    const ColumnRange cols = PartColumns(b, p, parts);
+    BatchPart& part = parts_[p];
+    AgentWorkspace& w = part.workspace;
+    nn::Mlp& critic = critic_of(p);
+    nn::Mlp& actor = actor_of(p);
+    if (p > 0) critic.parameters() = agent.critic.parameters();
+    w.actor_input = actor_input_.middleCols(cols.begin, cols.count);
+    part.actor_loss = ActorLoss(
+        actor, critic, batch.observations.block(i * observation_size_, cols.begin, observation_size_, cols.count),
+        w.actor_input, obs_rows + i * m, config_.regularizer, agent.prior, static_cast<float>(agent.spec.lambda),
+        static_cast<float>(config_.kl_floor), w.loss, ActorForward::kReuseLast);
+    part.action_sum = actor.output().rowwise().sum();
+  });
+  stat.actor_loss = share(0) * parts_[0].actor_loss.total;
+  stat.regularizer_loss = share(0) * parts_[0].actor_loss.penalty;
+  stat.mean_action = parts_[0].action_sum;
+  for (int p = 1; p < parts; ++p) {
+    stat.actor_loss += share(p) * parts_[p].actor_loss.total;
+    stat.regularizer_loss += share(p) * parts_[p].actor_loss.penalty;
+    stat.mean_action += parts_[p].action_sum;
+  }
+  stat.mean_action /= static_cast<float>(b);
+  guard(std::isfinite(stat.actor_loss), "actor loss");
+  ApplyGradients(agent.actor, agent.actor_optimizer, parts, share, [&](int p) -> nn::Mlp& { return actor_of(p); },
+                 guard, "actor gradient", "actor parameters");
+
+  agent_team_.ForEach(parts, [&](int p) {
+    const ColumnRange actor_range = PartColumns(agent.actor.num_parameters(), p, parts);
+    nn::SoftUpdateRange(agent.actor, tau, agent.target_actor, actor_range.begin, actor_range.count);
+    const ColumnRange critic_range = PartColumns(agent.critic.num_parameters(), p, parts);
+    nn::SoftUpdateRange(agent.critic, tau, agent.target_critic, critic_range.begin, critic_range.count);
+  });
+}
+
+template <class Share, class PartNetwork, class Guard>
+void Maddpg::ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, int parts, const Share& share,
+                            const PartNetwork& part_network, const Guard& guard, const char* gradient_name,
+                            const char* parameters_name) {
+  // The parts' gradients are summed and the step taken range by range over
+  // the parameters, each thread its own range; clipping needs the whole
+  // gradient's norm first, so it takes the step on one thread.
+  const Eigen::Index size = network.num_parameters();
+  const bool clip = config_.gradient_clip > 0.0;
+  if (!clip) optimizer.BeginStep();
+  agent_team_.ForEach(parts, [&](int p) {
+    const ColumnRange range = PartColumns(size, p, parts);
+    auto gradient = network.gradients().segment(range.begin, range.count);
+    gradient *= share(0);
+    for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(range.begin, range.count);
+    if (!clip) optimizer.StepRange(network.parameters(), network.gradients(), range.begin, range.count);
+  });
+  guard(network.gradients().allFinite(), gradient_name);
+  if (clip) {
+    nn::ClipGradientNorm(network.gradients(), config_.gradient_clip);
+    optimizer.Step(network.parameters(), network.gradients());
+  }
+  guard(network.parameters().allFinite(), parameters_name);
 }
 
 }  // namespace imbue

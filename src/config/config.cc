@@ -266,6 +266,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("threads", &train.threads, 1, 256);
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
+  reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
   reader.RejectUnknownKeys();
 }
 
@@ -303,6 +304,16 @@ RunConfig ReadRunConfig(const toml::table& root) {
     throw ConfigError(fmt::format("'algo.batch_size' = {} is larger than 'replay.capacity' = {}: a batch must fit "
                                   "in the buffer",
                                   config.algo.batch_size, config.replay_capacity));
+  }
+  if (config.algo.batch_threads > 1 && config.algo.agent_threads > 1) {
+    throw ConfigError(fmt::format("'train.batch_threads' = {} and 'train.agent_threads' = {}: split the batch or "
+                                  "run the agents side by side, not both",
+                                  config.algo.batch_threads, config.algo.agent_threads));
+  }
+  if (config.algo.batch_threads > 1 && config.algo.regularizer == RegularizerKind::kBatchMeanL2) {
+    throw ConfigError(fmt::format("'train.batch_threads' = {} needs a per-state 'algo.regularizer' (per_state_l2 or "
+                                  "per_state_kl): batch_mean_l2's penalty is not a sum over samples",
+                                  config.algo.batch_threads));
   }
   if (config.explore.sigma_end > config.explore.sigma_start) {
     throw ConfigError(fmt::format("'explore.sigma_end' = {} exceeds 'explore.sigma_start' = {}: sigma decays",
@@ -515,6 +526,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("checkpoint_interval", std::to_string(train.checkpoint_interval));
   line("threads", std::to_string(train.threads));
   line("agent_threads", std::to_string(algo.agent_threads));
+  line("batch_threads", std::to_string(algo.batch_threads));
   return out;
 }
 

@@ -100,7 +100,7 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
       static_cast<double>(MaddpgUpdateFlops(trainer.maddpg(), config.algo.batch_size));
   result.update_gflops = result.update_flops_per_iteration / std::max(result.update_seconds, 1e-12) / 1e9;
   // The ceiling uses every thread the run may use, whichever way it uses them.
-  const int threads = std::max(config.train.threads, config.algo.agent_threads);
+  const int threads = std::max({config.train.threads, config.algo.agent_threads, config.algo.batch_threads});
   Eigen::setNbThreads(threads);
   result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9);
   result.ceiling_threads = threads;

@@ -44,6 +44,11 @@ struct MaddpgConfig {
   int batch_size = 256;
   double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
   int agent_threads = 1;      // Threads running the agents' steps side by side.
+  // Threads splitting each update's batch by columns; each sums its part's
+  // gradients, so the result is deterministic for a given count but differs in
+  // the last bits from other counts. Needs agent_threads = 1 and a per-state
+  // regularizer (batch_mean_l2's penalty is not a sum over samples).
+  int batch_threads = 1;
   double gradient_clip = 0.0;  // Max L2 norm of each network's gradient per step; 0 = no clipping.
 };
 
@@ -113,6 +118,16 @@ class Maddpg {
 
   // actor_forward_done: the actor's last Forward was mu_i(o_i) on this batch.
   void UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_done, AgentUpdateStats& stat);
+  // Update and UpdateAgent with the batch split by columns into `parts` ranges
+  // that run side by side (batch_threads).
+  void UpdateSplit(const ReplayBatch& batch, bool current_actions, std::vector<AgentUpdateStats>& stats);
+  void UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentUpdateStats& stat);
+  // Sums the parts' gradients into network's, weighted by share(p), and takes
+  // the optimizer step; guard(finite, what) records a divergence.
+  template <class Share, class PartNetwork, class Guard>
+  void ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, int parts, const Share& share,
+                      const PartNetwork& part_network, const Guard& guard, const char* gradient_name,
+                      const char* parameters_name);
 
   std::vector<AgentWorkspace> workspaces_;
   Eigen::MatrixXf critic_input_;       // [N*obs + N*M, B]: o, a from the batch.
@@ -124,6 +139,18 @@ class Maddpg {
     Eigen::MatrixXf scratch_a, scratch_b;
   };
   std::vector<ActWorkspace> act_workspaces_;
+
+  // One column range of the batch in a split update. Part 0 runs on the
+  // agents' own networks; the others on replicas that receive the parameters
+  // before each step and give back their gradients.
+  struct BatchPart {
+    std::vector<nn::Mlp> actors, critics;  // Per agent; empty for part 0.
+    AgentWorkspace workspace;
+    double critic_loss = 0;
+    ActorLossValue actor_loss;
+    Eigen::VectorXf action_sum;  // Sum over the part's columns of mu_i(o_i).
+  };
+  std::vector<BatchPart> parts_;
 };
 
 }  // namespace imbue

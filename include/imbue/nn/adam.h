@@ -28,18 +28,28 @@ class BasicAdam {
   // m <- b1 m + (1-b1) g;  v <- b2 v + (1-b2) g^2;
   // p <- p - lr * (m / (1-b1^t)) / (sqrt(v / (1-b2^t)) + eps)
   void Step(Vector<S>& parameters, const Vector<S>& gradients) {
-    ++step_;
+    BeginStep();
+    StepRange(parameters, gradients, 0, parameters.size());
+  }
+
+  // One step in pieces, for threads that each own a range of the parameters:
+  // BeginStep once, then StepRange on disjoint ranges that cover the vector.
+  void BeginStep() { ++step_; }
+  void StepRange(Vector<S>& parameters, const Vector<S>& gradients, Eigen::Index begin, Eigen::Index count) {
     const S b1 = static_cast<S>(config_.beta1);
     const S b2 = static_cast<S>(config_.beta2);
-    first_moment_ = b1 * first_moment_ + (S(1) - b1) * gradients;
-    second_moment_ = b2 * second_moment_ + (S(1) - b2) * gradients.cwiseAbs2();
+    auto m = first_moment_.segment(begin, count);
+    auto v = second_moment_.segment(begin, count);
+    const auto g = gradients.segment(begin, count);
+    m = b1 * m + (S(1) - b1) * g;
+    v = b2 * v + (S(1) - b2) * g.cwiseAbs2();
     const S correction1 = static_cast<S>(1.0 - std::pow(config_.beta1, static_cast<double>(step_)));
     const S correction2 = static_cast<S>(1.0 - std::pow(config_.beta2, static_cast<double>(step_)));
     const S step_size = static_cast<S>(config_.learning_rate) / correction1;
     const S inv_sqrt_correction2 = S(1) / std::sqrt(correction2);
     const S epsilon = static_cast<S>(config_.epsilon);
-    parameters.array() -= step_size * first_moment_.array() /
-                          (second_moment_.array().sqrt() * inv_sqrt_correction2 + epsilon);
+    parameters.segment(begin, count).array() -=
+        step_size * m.array() / (v.array().sqrt() * inv_sqrt_correction2 + epsilon);
   }
 
   int64_t step() const { return step_; }

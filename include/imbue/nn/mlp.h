@@ -174,4 +174,11 @@ void SoftUpdate(const BasicMlp<S>& source, S tau, BasicMlp<S>& target) {
   target.parameters() = tau * source.parameters() + (S(1) - tau) * target.parameters();
 }
 
+// SoftUpdate on parameters [begin, begin + count), for threads that split it.
+template <class S>
+void SoftUpdateRange(const BasicMlp<S>& source, S tau, BasicMlp<S>& target, Eigen::Index begin, Eigen::Index count) {
+  target.parameters().segment(begin, count) =
+      tau * source.parameters().segment(begin, count) + (S(1) - tau) * target.parameters().segment(begin, count);
+}
+
 }  // namespace imbue::nn
