@@ -4,6 +4,7 @@
 #include "imbue/nn/layers.h"
 
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -176,6 +177,28 @@ TEST(Softmax, BackwardOfAConstantUpstreamIsZero) {
   Md dx(3, 2);
   SoftmaxBackward(y, Md::Constant(3, 2, 4.0), dx);
   EXPECT_LT(dx.cwiseAbs().maxCoeff(), 1e-14);
+}
+
+TEST(AllFinite, FindsEveryNonFiniteEntryAndNoFiniteOne) {
+  for (const Eigen::Index size : {0, 1, 7, 16, 45001}) {
+    Eigen::VectorXf x = Eigen::VectorXf::Constant(size, 3.0e38f);  // Near FLT_MAX: a plain sum would overflow.
+    EXPECT_TRUE(AllFinite(x)) << size;
+    for (const Eigen::Index at : {Eigen::Index{0}, size / 2, size - 1}) {
+      if (size == 0) continue;
+      for (const float bad : {std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
+                              std::numeric_limits<float>::quiet_NaN()}) {
+        Eigen::VectorXf y = x;
+        y(at) = bad;
+        EXPECT_FALSE(AllFinite(y)) << "size " << size << ", entry " << at << " = " << bad;
+        EXPECT_EQ(AllFinite(y), static_cast<bool>(y.allFinite()));
+      }
+    }
+  }
+  Eigen::MatrixXd m = Eigen::MatrixXd::Random(5, 9);
+  EXPECT_TRUE(AllFinite(m));
+  m(4, 8) = std::nan("");
+  EXPECT_FALSE(AllFinite(m.block(1, 1, 4, 8)));
+  EXPECT_TRUE(AllFinite(m.block(0, 0, 4, 8)));
 }
 
 }  // namespace

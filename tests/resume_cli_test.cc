@@ -251,6 +251,41 @@ TEST_F(ResumeCli, ResumeCompletesAndThenReportsAlreadyComplete) {
   EXPECT_EQ(Snapshot(run), before);
 }
 
+TEST_F(ResumeCli, ACheckpointFromBeforeAKeyExistedResumesWithThatKeysDefault) {
+  // A run written before train.batch_threads existed: neither its config.toml
+  // nor its checkpoint's CONF names the key, and the run used its default.
+  TempDir dir;
+  const fs::path run = Copy(dir, "run");
+  const std::string key_line = "batch_threads = 1\n";
+  WriteAll((run / "config.toml").string(), Replace(ReadAll((run / "config.toml").string()), key_line, ""));
+  Checkpoint old = LoadOrFail((run / "checkpoint.bin").string());
+  old.config_toml = Replace(old.config_toml, key_line, "");
+  std::string error;
+  ASSERT_TRUE(SaveCheckpoint((run / "checkpoint.bin").string(), old, &error)) << error;
+  const fs::path current = Copy(dir, "current");
+
+  const CliResult resumed = RunCli({"train", "--resume", run.string(), "-q"}, dir);
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
+  const CliResult reference = RunCli({"train", "--resume", current.string(), "-q"}, dir);
+  ASSERT_EQ(reference.exit_code, 0) << reference.err;
+  std::map<std::string, uint64_t> resumed_digests, reference_digests;
+  for (const CheckpointSection& s : LoadOrFail((run / "checkpoint.bin").string()).sections) {
+    if (s.tag != "RLOG" && s.tag != "CONF") resumed_digests[s.tag] = s.digest;
+  }
+  for (const CheckpointSection& s : LoadOrFail((current / "checkpoint.bin").string()).sections) {
+    if (s.tag != "RLOG" && s.tag != "CONF") reference_digests[s.tag] = s.digest;
+  }
+  EXPECT_EQ(resumed_digests.size(), 6u);
+  EXPECT_EQ(resumed_digests, reference_digests);
+  // Still refused: a key that is present and differs.
+  const fs::path edited = Copy(dir, "edited");
+  WriteAll((edited / "config.toml").string(),
+           Replace(ReadAll((edited / "config.toml").string()), key_line, "batch_threads = 2\n"));
+  const CliResult refused = RunCli({"train", "--resume", edited.string(), "-q"}, dir);
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("batch_threads = 2"), std::string::npos) << refused.err;
+}
+
 TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   const std::string path = (Base() / "checkpoint.bin").string();
   const Checkpoint checkpoint = LoadOrFail(path);

@@ -182,10 +182,10 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
   agent.critic.ZeroGradients();
   stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, w.td_target, w.loss);
   guard(std::isfinite(stat.critic_loss), "critic loss");
-  guard(agent.critic.gradients().allFinite(), "critic gradient");
+  guard(nn::AllFinite(agent.critic.gradients()), "critic gradient");
   nn::ClipGradientNorm(agent.critic.gradients(), config_.gradient_clip);
   agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
-  guard(agent.critic.parameters().allFinite(), "critic parameters");
+  guard(nn::AllFinite(agent.critic.parameters()), "critic parameters");
 
   // Eq. (multi_agent): minimize -Q_i(o, a_1, .., mu_i(o_i), .., a_N) + lambda_i R(mu_i).
   agent.actor.ZeroGradients();
@@ -198,10 +198,10 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
   stat.actor_loss = actor_loss.total;
   stat.regularizer_loss = actor_loss.penalty;
   guard(std::isfinite(actor_loss.total), "actor loss");
-  guard(agent.actor.gradients().allFinite(), "actor gradient");
+  guard(nn::AllFinite(agent.actor.gradients()), "actor gradient");
   nn::ClipGradientNorm(agent.actor.gradients(), config_.gradient_clip);
   agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
-  guard(agent.actor.parameters().allFinite(), "actor parameters");
+  guard(nn::AllFinite(agent.actor.parameters()), "actor parameters");
 
   nn::SoftUpdate(agent.actor, tau, agent.target_actor);
   nn::SoftUpdate(agent.critic, tau, agent.target_critic);
@@ -348,12 +348,12 @@ void Maddpg::ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, int parts, co
     for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(range.begin, range.count);
     if (!clip) optimizer.StepRange(network.parameters(), network.gradients(), range.begin, range.count);
   });
-  guard(network.gradients().allFinite(), gradient_name);
+  guard(nn::AllFinite(network.gradients()), gradient_name);
   if (clip) {
     nn::ClipGradientNorm(network.gradients(), config_.gradient_clip);
     optimizer.Step(network.parameters(), network.gradients());
   }
-  guard(network.parameters().allFinite(), parameters_name);
+  guard(nn::AllFinite(network.parameters()), parameters_name);
 }
 
 }  // namespace imbue

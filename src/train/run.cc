@@ -284,12 +284,20 @@ bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options,
   }
   Checkpoint checkpoint;
   if (!LoadCheckpoint(checkpoint_path, &checkpoint, error)) return false;
+  // Both sides as this binary prints them: a checkpoint written before a key
+  // existed holds that key's default, which is what the run used.
+  const ConfigResult trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)");
+  if (!trained.config) {
+    *error = trained.error;
+    return false;
+  }
+  const std::string trained_toml = RunConfigToToml(*trained.config);
   const std::string config_toml = RunConfigToToml(config);
-  if (checkpoint.config_toml != config_toml) {
+  if (trained_toml != config_toml) {
     *error = fmt::format(
         "{}: config.toml is not the config {} was trained with (first difference: {}); restore it, or start a new "
         "run",
-        config_path, checkpoint_path, FirstDifference(checkpoint.config_toml, config_toml));
+        config_path, checkpoint_path, FirstDifference(trained_toml, config_toml));
     return false;
   }
   Trainer trainer(config);

@@ -3,6 +3,8 @@
 // Layout: features along rows, the batch along columns, so x is [in, batch].
 // Each backward formula sits as a one-line comment above the code computing it.
 
+#include <cmath>
+
 #include <Eigen/Core>
 
 namespace imbue::nn {
@@ -11,6 +13,15 @@ template <class S>
 using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
 template <class S>
 using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+
+// True when no entry is infinite or NaN. x * 0 is 0 for every finite x and NaN
+// otherwise, and a sum of zeros cannot overflow, so one vectorized sum checks
+// the vector; Eigen's allFinite() is a scalar loop, 2.5% of a training run.
+template <class X>
+bool AllFinite(const Eigen::DenseBase<X>& x) {
+  using S = typename X::Scalar;
+  return !std::isnan((x.derived().array() * S(0)).sum());
+}
 
 // y = W x + b        W [out, in], b [out], x [in, B], y [out, B]
 template <class W, class B, class X, class Y>
