@@ -43,7 +43,9 @@ def main():
 
     by_agents = []
     for n in [1, 2, 4, 8]:
-        r = bench(args.imbue, "configs/paper-dual.toml", [agents_override(n)], args.iterations, 3)
+        # One thread throughout: the growth of the work, not of the parallelism.
+        r = bench(args.imbue, "configs/paper-dual.toml", [agents_override(n), "train.agent_threads=1"],
+                  args.iterations, 3)
         by_agents.append((n, r))
         print(f"agents {n}: {r}", file=sys.stderr)
     by_width = []

@@ -101,10 +101,14 @@ TEST(Allocation, NoHeapAllocationInsideAnIteration) {
 }
 
 TEST(Allocation, NoHeapAllocationWithTheBatchSplit) {
-  for (const std::string threads : {"2", "3"}) {
-    Trainer trainer(Preset("paper-single", {{"algo.hidden_width", "64"}, {"train.batch_threads", threads}}));
-    AllocationsDuring(trainer, 12);
-    EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << threads << " batch threads";
+  for (const std::string regularizer : {"batch_mean_l2", "per_state_kl"}) {
+    for (const std::string threads : {"2", "3"}) {
+      Trainer trainer(Preset("paper-single", {{"algo.hidden_width", "64"},
+                                              {"algo.regularizer", regularizer},
+                                              {"train.batch_threads", threads}}));
+      AllocationsDuring(trainer, 12);
+      EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << threads << " batch threads, " << regularizer;
+    }
   }
 }
 

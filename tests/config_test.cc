@@ -356,15 +356,12 @@ TEST(Config, OtherRangeChecksNameTheirKeys) {
   }
 }
 
-TEST(Config, BatchThreadsNeedOneAgentThreadAndAPerStateRegularizer) {
+TEST(Config, BatchThreadsNeedOneAgentThread) {
   const std::string both = ParseError(With("train", "batch_threads = 2\nagent_threads = 2") +
                                       "[algo]\nregularizer = \"per_state_kl\"\n");
   EXPECT_NE(both.find("train.batch_threads"), std::string::npos) << both;
   EXPECT_NE(both.find("train.agent_threads"), std::string::npos) << both;
-  const std::string batch_mean = ParseError(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"batch_mean_l2\"\n");
-  EXPECT_NE(batch_mean.find("train.batch_threads"), std::string::npos) << batch_mean;
-  EXPECT_NE(batch_mean.find("algo.regularizer"), std::string::npos) << batch_mean;
-  const RunConfig ok = ParseOk(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"per_state_l2\"\n");
+  const RunConfig ok = ParseOk(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"batch_mean_l2\"\n");
   EXPECT_EQ(ok.algo.batch_threads, 2);
   const std::string zero = ParseError(With("train", "batch_threads = 0"));
   EXPECT_NE(zero.find("train.batch_threads"), std::string::npos) << zero;

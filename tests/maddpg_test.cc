@@ -215,9 +215,11 @@ TEST(Maddpg, TwoAgentUpdateIsAlgorithmOneForEachAgent) {
 // Splitting the batch over threads (batch_threads) sums the same per-sample
 // terms in another order: the parameters, losses and mean actions must match
 // the whole-batch update to float rounding, for uneven parts, clipping, one
-// and two agents and both per-state regularizers.
+// and two agents and every regularizer (batch_mean_l2 needs the whole batch's
+// mean in each part).
 TEST(Maddpg, SplitBatchUpdateMatchesTheWholeBatch) {
-  for (const RegularizerKind regularizer : {RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl}) {
+  for (const RegularizerKind regularizer :
+       {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl}) {
     for (const int agents : {1, 2}) {
       for (const int threads : {2, 3}) {
         for (const double clip : {0.0, 0.05}) {
@@ -266,13 +268,10 @@ TEST(Maddpg, SplitBatchUpdateMatchesTheWholeBatch) {
   }
 }
 
-TEST(Maddpg, SplitBatchRefusesWhatItCannotSplit) {
+TEST(Maddpg, SplitBatchAndAgentThreadsAreExclusive) {
   MaddpgConfig config = Config();
   config.batch_threads = 2;
   config.agent_threads = 2;
-  EXPECT_THROW(Maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}}, 2, 3, 1), std::invalid_argument);
-  config.agent_threads = 1;
-  config.regularizer = RegularizerKind::kBatchMeanL2;
   EXPECT_THROW(Maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}}, 2, 3, 1), std::invalid_argument);
 }
 

@@ -52,9 +52,6 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
   if (config.batch_threads > 1 && config.agent_threads > 1) {
     throw std::invalid_argument("Maddpg: batch_threads and agent_threads cannot both exceed 1");
   }
-  if (config.batch_threads > 1 && config.regularizer == RegularizerKind::kBatchMeanL2) {
-    throw std::invalid_argument("Maddpg: batch_threads > 1 needs a per-state regularizer");
-  }
   Rng init_rng(seed);
   const nn::MlpShape actor_shape = {observation_size, config.hidden_width, config.hidden_layers,
                                     num_actions, nn::OutputActivation::kSoftmax};
@@ -287,8 +284,15 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
                            w.target_q.array())
                               .matrix();
     part.critic_loss = CriticTdLoss(critic, critic_input_.middleCols(cols.begin, cols.count), w.td_target, w.loss);
-    actor.Forward(batch.observations.block(i * observation_size_, cols.begin, observation_size_, cols.count));
+    part.action_sum =
+        actor.Forward(batch.observations.block(i * observation_size_, cols.begin, observation_size_, cols.count))
+            .rowwise()
+            .sum();
   });
+  // The whole batch's mean action: batch_mean_l2 penalizes it, and the stats report it.
+  stat.mean_action = parts_[0].action_sum;
+  for (int p = 1; p < parts; ++p) stat.mean_action += parts_[p].action_sum;
+  stat.mean_action /= static_cast<float>(b);
   stat.critic_loss = share(0) * parts_[0].critic_loss;
   for (int p = 1; p < parts; ++p) stat.critic_loss += share(p) * parts_[p].critic_loss;
   guard(std::isfinite(stat.critic_loss), "critic loss");
@@ -307,18 +311,14 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
     part.actor_loss = ActorLoss(
         actor, critic, batch.observations.block(i * observation_size_, cols.begin, observation_size_, cols.count),
         w.actor_input, obs_rows + i * m, config_.regularizer, agent.prior, static_cast<float>(agent.spec.lambda),
-        static_cast<float>(config_.kl_floor), w.loss, ActorForward::kReuseLast);
-    part.action_sum = actor.output().rowwise().sum();
+        static_cast<float>(config_.kl_floor), w.loss, ActorForward::kReuseLast, &stat.mean_action);
   });
   stat.actor_loss = share(0) * parts_[0].actor_loss.total;
   stat.regularizer_loss = share(0) * parts_[0].actor_loss.penalty;
-  stat.mean_action = parts_[0].action_sum;
   for (int p = 1; p < parts; ++p) {
     stat.actor_loss += share(p) * parts_[p].actor_loss.total;
     stat.regularizer_loss += share(p) * parts_[p].actor_loss.penalty;
-    stat.mean_action += parts_[p].action_sum;
   }
-  stat.mean_action /= static_cast<float>(b);
   guard(std::isfinite(stat.actor_loss), "actor loss");
   ApplyGradients(agent.actor, agent.actor_optimizer, parts, share, [&](int p) -> nn::Mlp& { return actor_of(p); },
                  guard, "actor gradient", "actor parameters");

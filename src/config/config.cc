@@ -310,11 +310,6 @@ RunConfig ReadRunConfig(const toml::table& root) {
                                   "run the agents side by side, not both",
                                   config.algo.batch_threads, config.algo.agent_threads));
   }
-  if (config.algo.batch_threads > 1 && config.algo.regularizer == RegularizerKind::kBatchMeanL2) {
-    throw ConfigError(fmt::format("'train.batch_threads' = {} needs a per-state 'algo.regularizer' (per_state_l2 or "
-                                  "per_state_kl): batch_mean_l2's penalty is not a sum over samples",
-                                  config.algo.batch_threads));
-  }
   if (config.explore.sigma_end > config.explore.sigma_start) {
     throw ConfigError(fmt::format("'explore.sigma_end' = {} exceeds 'explore.sigma_start' = {}: sigma decays",
                                   config.explore.sigma_end, config.explore.sigma_start));

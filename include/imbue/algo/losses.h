@@ -46,13 +46,14 @@ struct ActorLossValue {
 // kReuseLast skips the actor's forward pass: the caller promises that the
 // actor's last Forward was on this observation with its current parameters
 // (MADDPG computes mu_i(o_i) once for the other agents' steps anyway).
+// batch_mean: see RegularizerPenalty; for one part of a split batch.
 enum class ActorForward { kRun, kReuseLast };
 
 template <class S, class O>
 ActorLossValue ActorLoss(nn::BasicMlp<S>& actor, nn::BasicMlp<S>& critic, const O& observation,
                          nn::Matrix<S>& critic_input, Eigen::Index action_row, RegularizerKind kind,
                          const nn::Vector<S>& prior, S lambda, S kl_floor, LossScratch<S>& scratch,
-                         ActorForward forward = ActorForward::kRun) {
+                         ActorForward forward = ActorForward::kRun, const nn::Vector<S>* batch_mean = nullptr) {
   const nn::Matrix<S>& mu = forward == ActorForward::kRun ? actor.Forward(observation) : actor.output();
   const Eigen::Index actions = mu.rows();
   critic_input.middleRows(action_row, actions) = mu;
@@ -65,7 +66,7 @@ ActorLossValue ActorLoss(nn::BasicMlp<S>& actor, nn::BasicMlp<S>& critic, const 
   critic.Backward(scratch.d_output, /*accumulate_parameter_gradients=*/false, &scratch.d_input);
   scratch.d_action = scratch.d_input.middleRows(action_row, actions);
   value.penalty = static_cast<double>(
-      RegularizerPenalty<S>(kind, mu, prior, kl_floor, &scratch.regularizer_gradient));
+      RegularizerPenalty<S>(kind, mu, prior, kl_floor, &scratch.regularizer_gradient, batch_mean));
   // dLoss/dmu = -(1/B) dQ/da + lambda dR/dmu
   scratch.d_action += lambda * scratch.regularizer_gradient;
   actor.Backward(scratch.d_action, /*accumulate_parameter_gradients=*/true, nullptr);

@@ -46,8 +46,7 @@ struct MaddpgConfig {
   int agent_threads = 1;      // Threads running the agents' steps side by side.
   // Threads splitting each update's batch by columns; each sums its part's
   // gradients, so the result is deterministic for a given count but differs in
-  // the last bits from other counts. Needs agent_threads = 1 and a per-state
-  // regularizer (batch_mean_l2's penalty is not a sum over samples).
+  // the last bits from other counts. Needs agent_threads = 1.
   int batch_threads = 1;
   double gradient_clip = 0.0;  // Max L2 norm of each network's gradient per step; 0 = no clipping.
 };

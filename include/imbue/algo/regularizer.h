@@ -34,9 +34,13 @@ inline constexpr int kMaxActions = 16;
 inline constexpr double kMinProbability = 1e-30;
 
 // Returns the penalty; writes dPenalty/dmu [M, B] into *gradient when given.
+// batch_mean, when given, is mean_B mu over a whole batch of which mu is one
+// part (a split update): batch_mean_l2 then returns the whole batch's penalty
+// and the gradient of the part's share of it, scaled to the part's own size
+// as the other terms are (the caller weights each part by its share).
 template <class S>
 S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Vector<S>& prior,
-                     S kl_floor, nn::Matrix<S>* gradient) {
+                     S kl_floor, nn::Matrix<S>* gradient, const nn::Vector<S>* batch_mean = nullptr) {
   const Eigen::Index actions = mu.rows();
   const Eigen::Index batch = mu.cols();
   eigen_assert(actions <= kMaxActions);
@@ -47,7 +51,9 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
     case RegularizerKind::kBatchMeanL2: {
       // L = (1/M) sum_j (mbar_j - p_j)^2;  dL/dmu_jb = (2/(M B)) (mbar_j - p_j)
       // At most kMaxActions rows, so the temporary lives on the stack.
-      const Eigen::Matrix<S, Eigen::Dynamic, 1, 0, kMaxActions, 1> diff = mu.rowwise().mean() - prior;
+      using SmallVector = Eigen::Matrix<S, Eigen::Dynamic, 1, 0, kMaxActions, 1>;
+      const SmallVector mean = batch_mean != nullptr ? SmallVector(*batch_mean) : SmallVector(mu.rowwise().mean());
+      const SmallVector diff = mean - prior;
       if (gradient != nullptr) gradient->colwise() = (S(2) * inv_m * inv_b) * diff;
       return inv_m * diff.squaredNorm();
     }
