@@ -110,9 +110,17 @@ BENCHMARK(BM_ActorUpdate)->Args({1, 200})->Args({2, 700});
 void BM_MaddpgUpdate(benchmark::State& state) {
   const int agents = static_cast<int>(state.range(0));
   const int width = static_cast<int>(state.range(1));
+  // Third argument: 0 one thread, 1 two agent threads, 2 the batch split over two threads.
+  const int threading = static_cast<int>(state.range(2));
   MaddpgConfig config;
   config.hidden_width = width;
   config.regularizer = RegularizerKind::kPerStateKl;
+  if (threading == 1) config.agent_threads = 2;
+  if (threading == 2) config.batch_threads = 2;
+  // One thread means one; the team's threads run whole products, none of Eigen's inside them.
+  const int eigen_threads = Eigen::nbThreads();
+  Eigen::setNbThreads(1);
+  state.SetLabel(threading == 0 ? "1 thread" : threading == 1 ? "2 agent threads" : "2 batch threads");
   std::vector<AgentSpec> specs(agents, AgentSpec{{0.0, 0.6, 0.4}, 2.0});
   Maddpg maddpg(config, specs, 8, kNumActions, 1);
   ReplayBuffer replay(2048, agents, 8, kNumActions);
@@ -131,8 +139,16 @@ void BM_MaddpgUpdate(benchmark::State& state) {
   for (auto _ : state) maddpg.Update(batch, stats);
   state.counters["FLOP/s"] = benchmark::Counter(
       static_cast<double>(MaddpgUpdateFlops(maddpg, kBatch)) * state.iterations(), benchmark::Counter::kIsRate);
+  Eigen::setNbThreads(eigen_threads);
 }
-BENCHMARK(BM_MaddpgUpdate)->Args({1, 200})->Args({2, 700})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MaddpgUpdate)
+    ->Args({1, 200, 0})
+    ->Args({1, 200, 2})
+    ->Args({2, 700, 0})
+    ->Args({2, 700, 1})
+    ->Args({2, 700, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // Sampling a batch of 256 joint transitions.
 void BM_ReplaySample(benchmark::State& state) {

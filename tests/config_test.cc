@@ -65,7 +65,6 @@ updates_per_iteration = 3
 test_interval = 7
 test_episodes = 4
 threads = 2
-batch_threads = 3
 )";
 
 // The smallest valid config: one agent with a prior.
@@ -187,7 +186,6 @@ TEST(Config, ParsesEveryKey) {
   EXPECT_EQ(c.train.test_interval, 7);
   EXPECT_EQ(c.train.test_episodes, 4);
   EXPECT_EQ(c.train.threads, 2);
-  EXPECT_EQ(c.algo.batch_threads, 3);
 }
 
 TEST(Config, DefaultsFollowTheSpec) {
@@ -356,13 +354,17 @@ TEST(Config, OtherRangeChecksNameTheirKeys) {
   }
 }
 
-TEST(Config, BatchThreadsNeedOneAgentThread) {
+TEST(Config, OneWayOfUsingTheCoresAtATime) {
   const std::string both = ParseError(With("train", "batch_threads = 2\nagent_threads = 2") +
                                       "[algo]\nregularizer = \"per_state_kl\"\n");
   EXPECT_NE(both.find("train.batch_threads"), std::string::npos) << both;
   EXPECT_NE(both.find("train.agent_threads"), std::string::npos) << both;
   const RunConfig ok = ParseOk(With("train", "batch_threads = 2") + "[algo]\nregularizer = \"batch_mean_l2\"\n");
   EXPECT_EQ(ok.algo.batch_threads, 2);
+  for (const char* other : {"agent_threads = 2", "batch_threads = 2"}) {
+    const std::string nested = ParseError(With("train", std::string("threads = 2\n") + other));
+    EXPECT_NE(nested.find("train.threads"), std::string::npos) << nested;
+  }
   const std::string zero = ParseError(With("train", "batch_threads = 0"));
   EXPECT_NE(zero.find("train.batch_threads"), std::string::npos) << zero;
 }

@@ -305,6 +305,14 @@ RunConfig ReadRunConfig(const toml::table& root) {
                                   "in the buffer",
                                   config.algo.batch_size, config.replay_capacity));
   }
+  if (config.train.threads > 1 && (config.algo.agent_threads > 1 || config.algo.batch_threads > 1)) {
+    // Eigen's threads inside each of the team's threads would put four busy
+    // threads on two cores; one way of using the cores at a time.
+    throw ConfigError(fmt::format("'train.threads' = {} with 'train.agent_threads' = {} and 'train.batch_threads' = "
+                                  "{}: Eigen's threads split each product, the others run whole products side by "
+                                  "side; use one of them",
+                                  config.train.threads, config.algo.agent_threads, config.algo.batch_threads));
+  }
   if (config.algo.batch_threads > 1 && config.algo.agent_threads > 1) {
     throw ConfigError(fmt::format("'train.batch_threads' = {} and 'train.agent_threads' = {}: split the batch or "
                                   "run the agents side by side, not both",

@@ -43,7 +43,10 @@ struct MaddpgConfig {
   nn::AdamConfig critic_optimizer = {0.06};
   int batch_size = 256;
   double reward_scale = 1.0;  // Rewards enter the TD target multiplied by this.
-  int agent_threads = 1;      // Threads running the agents' steps side by side.
+  // Threads running the agents' steps side by side. With this or batch_threads
+  // above 1, Eigen's own threads must be 1 (Eigen::setNbThreads(1), as the
+  // Trainer does): nested, four busy threads would share two cores.
+  int agent_threads = 1;
   // Threads splitting each update's batch by columns; each sums its part's
   // gradients, so the result is deterministic for a given count but differs in
   // the last bits from other counts. Needs agent_threads = 1.
