@@ -3,6 +3,7 @@
 #include <stdlib.h>
 
 #include <algorithm>
+#include <numeric>
 #include <chrono>
 #include <filesystem>
 
@@ -92,6 +93,7 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
   result.iterations = iterations;
   result.warmup_iterations = warmup_iterations;
   result.seconds_per_iteration = Median(total);
+  result.mean_seconds_per_iteration = std::accumulate(total.begin(), total.end(), 0.0) / std::max<size_t>(total.size(), 1);
   result.rollout_seconds = Median(rollout);
   result.update_seconds = Median(update);
   result.env_steps_per_second = config.train.steps_per_iteration / std::max(result.rollout_seconds, 1e-12);
@@ -105,7 +107,7 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
   result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9);
   result.ceiling_threads = threads;
   Eigen::setNbThreads(config.train.threads);
-  result.projected_run_seconds = result.seconds_per_iteration * config.train.iterations;
+  result.projected_run_seconds = result.mean_seconds_per_iteration * config.train.iterations;
   MeasureCheckpoint(config, trainer, &result);
   return result;
 }
@@ -123,7 +125,8 @@ std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& resul
   }
   out += "medians over the timed iterations; 'ceiling' is a bare W[w,w] x X[w,256] product in the same process "
          "on all the threads the run may use, "
-         "'share' the update's fraction of it; 'full run' = s/iter x the config's iterations;\n"
+         "'share' the update's fraction of it; 'full run' = the mean s/iter (test episodes included) x the config's "
+         "iterations;\n"
          "'ckpt' is one whole checkpoint (capture, serialize, write, fsync, rename), median of 5\n";
   for (const TrainingBenchmark& r : results) {
     out += fmt::format("{}: its checkpoints add {:.1f}% to the full run\n", r.name, 100.0 * r.checkpoint_overhead);

@@ -23,7 +23,10 @@ struct TrainingBenchmark {
   double update_gflops = 0;            // update_flops_per_iteration / update_seconds.
   double ceiling_gflops = 0;           // Bare W [w, w] x X [w, B] product, median.
   int ceiling_threads = 1;             // Eigen threads of that product: all the run may use.
-  double projected_run_seconds = 0;    // seconds_per_iteration x the config's iterations.
+  // Mean seconds per timed iteration: unlike the median it counts the
+  // iterations that also run test episodes, which a whole run pays for.
+  double mean_seconds_per_iteration = 0;
+  double projected_run_seconds = 0;    // mean_seconds_per_iteration x the config's iterations.
   // One full checkpoint (capture, serialize, atomic write with fsync), median of 5.
   double checkpoint_bytes = 0;
   double checkpoint_seconds = 0;
