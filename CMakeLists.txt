@@ -31,6 +31,7 @@ find_package(CLI11 REQUIRED)
 
 add_library(imbue
   src/core/thread_team.cc
+  src/nn/matmul.cc
   src/env/grid_navigation.cc
   src/replay/replay_buffer.cc
   src/algo/exploration.cc

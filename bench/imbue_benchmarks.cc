@@ -6,11 +6,15 @@
 
 #include <benchmark/benchmark.h>
 
+#include <string>
+
 #include <Eigen/Core>
+#include <fmt/format.h>
 
 #include "imbue/algo/losses.h"
 #include "imbue/algo/maddpg.h"
 #include "imbue/env/grid_navigation.h"
+#include "imbue/nn/matmul.h"
 #include "imbue/nn/mlp.h"
 #include "imbue/replay/replay_buffer.h"
 #include "imbue/train/flops.h"
@@ -19,6 +23,26 @@ namespace imbue {
 namespace {
 
 constexpr int kBatch = 256;
+
+// Selects a matrix kernel for one benchmark (0 Eigen's, 1 the blocked one)
+// and restores the previous one after; a build without the blocked kernel
+// skips that benchmark.
+class ScopedMatmulKernel {
+ public:
+  ScopedMatmulKernel(benchmark::State& state, int64_t choice) : previous_(nn::CurrentMatmulKernel()) {
+    if (choice == 1 && !nn::BlockedMatmulAvailable()) {
+      state.SkipWithError("this build has no blocked kernel (it needs AVX-512 and IMBUE_NATIVE=ON)");
+      return;
+    }
+    nn::SetMatmulKernel(choice == 1 ? nn::MatmulKernel::kBlocked : nn::MatmulKernel::kEigen);
+  }
+  ~ScopedMatmulKernel() { nn::SetMatmulKernel(previous_); }
+  ScopedMatmulKernel(const ScopedMatmulKernel&) = delete;
+  ScopedMatmulKernel& operator=(const ScopedMatmulKernel&) = delete;
+
+ private:
+  nn::MatmulKernel previous_;
+};
 
 // Agent-steps per second on the 6x6 grid; episodes reset as they end.
 void BM_EnvironmentStep(benchmark::State& state) {
@@ -112,6 +136,9 @@ void BM_MaddpgUpdate(benchmark::State& state) {
   const int width = static_cast<int>(state.range(1));
   // Third argument: 0 one thread, 1 two agent threads, 2 the batch split over two threads.
   const int threading = static_cast<int>(state.range(2));
+  // Fourth: the matrix kernel, 0 Eigen's products, 1 the blocked kernel.
+  const ScopedMatmulKernel kernel(state, state.range(3));
+  if (state.error_occurred()) return;
   MaddpgConfig config;
   config.hidden_width = width;
   config.regularizer = RegularizerKind::kPerStateKl;
@@ -120,7 +147,8 @@ void BM_MaddpgUpdate(benchmark::State& state) {
   // One thread means one; the team's threads run whole products, none of Eigen's inside them.
   const int eigen_threads = Eigen::nbThreads();
   Eigen::setNbThreads(1);
-  state.SetLabel(threading == 0 ? "1 thread" : threading == 1 ? "2 agent threads" : "2 batch threads");
+  state.SetLabel(std::string(threading == 0 ? "1 thread" : threading == 1 ? "2 agent threads" : "2 batch threads") +
+                 (state.range(3) == 0 ? ", eigen" : ", blocked"));
   std::vector<AgentSpec> specs(agents, AgentSpec{{0.0, 0.6, 0.4}, 2.0});
   Maddpg maddpg(config, specs, 8, kNumActions, 1);
   ReplayBuffer replay(2048, agents, 8, kNumActions);
@@ -142,11 +170,15 @@ void BM_MaddpgUpdate(benchmark::State& state) {
   Eigen::setNbThreads(eigen_threads);
 }
 BENCHMARK(BM_MaddpgUpdate)
-    ->Args({1, 200, 0})
-    ->Args({1, 200, 2})
-    ->Args({2, 700, 0})
-    ->Args({2, 700, 1})
-    ->Args({2, 700, 2})
+    ->Args({1, 200, 0, 0})
+    ->Args({1, 200, 0, 1})
+    ->Args({1, 200, 2, 0})
+    ->Args({1, 200, 2, 1})
+    ->Args({2, 700, 0, 0})
+    ->Args({2, 700, 0, 1})
+    ->Args({2, 700, 1, 0})
+    ->Args({2, 700, 1, 1})
+    ->Args({2, 700, 2, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -168,19 +200,30 @@ void BM_ReplaySample(benchmark::State& state) {
 }
 BENCHMARK(BM_ReplaySample)->Arg(1)->Arg(2);
 
-// The ceiling: the update's dominant product, W [w, w] x X [w, 256], as Eigen runs it.
+// The ceiling: the update's dominant product, W [w, w] x X [w, 256], with each
+// matrix kernel (second argument: 0 Eigen's, 1 the blocked one), and the two
+// other products a backward pass runs (third: 0 W X, 1 W^T dY, 2 dY X^T into
+// a [w, w] gradient).
 void BM_MatrixProduct(benchmark::State& state) {
   const int width = static_cast<int>(state.range(0));
+  const ScopedMatmulKernel kernel(state, state.range(1));
+  if (state.error_occurred()) return;
+  const int form = static_cast<int>(state.range(2));
   Eigen::MatrixXf w = Eigen::MatrixXf::Random(width, width), x = Eigen::MatrixXf::Random(width, kBatch);
-  Eigen::MatrixXf y(width, kBatch);
+  Eigen::MatrixXf y(width, kBatch), gradient = Eigen::MatrixXf::Zero(width, width);
+  static const char* const kForms[] = {"W X", "W^T dY", "dY X^T"};
+  state.SetLabel(fmt::format("{}, {}", kForms[form], state.range(1) == 0 ? "eigen" : "blocked"));
   for (auto _ : state) {
-    y.noalias() = w * x;
+    if (form == 0) nn::Multiply(w, nn::Op::kPlain, x, nn::Op::kPlain, y, false);
+    if (form == 1) nn::Multiply(w, nn::Op::kTransposed, x, nn::Op::kPlain, y, false);
+    if (form == 2) nn::Multiply(y, nn::Op::kPlain, x, nn::Op::kTransposed, gradient, true);
     benchmark::DoNotOptimize(y.data());
+    benchmark::DoNotOptimize(gradient.data());
   }
   state.counters["FLOP/s"] = benchmark::Counter(2.0 * width * width * kBatch * state.iterations(),
                                                 benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_MatrixProduct)->Arg(200)->Arg(700);
+BENCHMARK(BM_MatrixProduct)->ArgsProduct({{200, 700}, {0, 1}, {0, 1, 2}});
 
 }  // namespace
 }  // namespace imbue

@@ -144,6 +144,7 @@ void ExpectEqualConfigs(const RunConfig& a, const RunConfig& b) {
   EXPECT_EQ(a.train.threads, b.train.threads);
   EXPECT_EQ(a.algo.agent_threads, b.algo.agent_threads);
   EXPECT_EQ(a.algo.batch_threads, b.algo.batch_threads);
+  EXPECT_EQ(a.train.matmul, b.train.matmul);
 }
 
 TEST(Config, ParsesEveryKey) {
@@ -369,6 +370,31 @@ TEST(Config, OneWayOfUsingTheCoresAtATime) {
   EXPECT_NE(zero.find("train.batch_threads"), std::string::npos) << zero;
 }
 
+TEST(Config, MatmulKernelChoice) {
+  EXPECT_EQ(ParseOk(With("train", "threads = 1")).train.matmul, MatmulChoice::kAuto);
+  const RunConfig eigen = ParseOk(With("train", "matmul = \"eigen\""));
+  EXPECT_EQ(eigen.train.matmul, MatmulChoice::kEigen);
+  EXPECT_EQ(ResolveMatmulKernel(eigen.train), nn::MatmulKernel::kEigen);
+  const std::string wrong = ParseError(With("train", "matmul = \"fast\""));
+  EXPECT_NE(wrong.find("train.matmul"), std::string::npos) << wrong;
+  EXPECT_NE(wrong.find("\"blocked\""), std::string::npos) << wrong;
+  // auto takes Eigen's products where Eigen's threads are asked for.
+  const RunConfig threaded = ParseOk(With("train", "threads = 2"));
+  EXPECT_EQ(ResolveMatmulKernel(threaded.train), nn::MatmulKernel::kEigen);
+  if (nn::BlockedMatmulAvailable()) {
+    const RunConfig blocked = ParseOk(With("train", "matmul = \"blocked\""));
+    EXPECT_EQ(ResolveMatmulKernel(blocked.train), nn::MatmulKernel::kBlocked);
+    EXPECT_EQ(ResolveMatmulKernel(ParseOk(With("train", "threads = 1")).train), nn::MatmulKernel::kBlocked);
+    const std::string both = ParseError(With("train", "matmul = \"blocked\"\nthreads = 2"));
+    EXPECT_NE(both.find("train.matmul"), std::string::npos) << both;
+    EXPECT_NE(both.find("train.threads"), std::string::npos) << both;
+  } else {
+    const std::string missing = ParseError(With("train", "matmul = \"blocked\""));
+    EXPECT_NE(missing.find("train.matmul"), std::string::npos) << missing;
+    EXPECT_NE(missing.find("AVX-512"), std::string::npos) << missing;
+  }
+}
+
 TEST(Config, SigmaMustNotGrow) {
   const std::string error = ParseError(With("explore", "sigma_start = 0.1\nsigma_end = 0.5"));
   EXPECT_NE(error.find("sigma_end"), std::string::npos) << error;
@@ -530,7 +556,7 @@ TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
       ++rejections;
     }
   }
-  EXPECT_EQ(keys, 40);  // Every key of a two-agent config; update when one is added.
+  EXPECT_EQ(keys, 41);  // Every key of a two-agent config; update when one is added.
   std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 

@@ -267,6 +267,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
+  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "eigen"});
   reader.RejectUnknownKeys();
 }
 
@@ -313,6 +314,15 @@ RunConfig ReadRunConfig(const toml::table& root) {
                                   "side; use one of them",
                                   config.train.threads, config.algo.agent_threads, config.algo.batch_threads));
   }
+  if (config.train.matmul == MatmulChoice::kBlocked && !nn::BlockedMatmulAvailable()) {
+    throw ConfigError("'train.matmul' = \"blocked\": this build has no blocked kernel, which needs a CPU with "
+                      "AVX-512 and IMBUE_NATIVE=ON; use \"auto\" or \"eigen\"");
+  }
+  if (config.train.matmul == MatmulChoice::kBlocked && config.train.threads > 1) {
+    throw ConfigError(fmt::format("'train.matmul' = \"blocked\" with 'train.threads' = {}: Eigen's threads split "
+                                  "only Eigen's products; use \"eigen\", or train.batch_threads",
+                                  config.train.threads));
+  }
   if (config.algo.batch_threads > 1 && config.algo.agent_threads > 1) {
     throw ConfigError(fmt::format("'train.batch_threads' = {} and 'train.agent_threads' = {}: split the batch or "
                                   "run the agents side by side, not both",
@@ -324,6 +334,38 @@ RunConfig ReadRunConfig(const toml::table& root) {
   }
   return config;
 }
+
+}  // namespace
+
+const char* MatmulChoiceName(MatmulChoice choice) {
+  switch (choice) {
+    case MatmulChoice::kAuto: return "auto";
+    case MatmulChoice::kBlocked: return "blocked";
+    case MatmulChoice::kEigen: return "eigen";
+  }
+  return "auto";
+}
+
+bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice) {
+  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kEigen}) {
+    if (name == MatmulChoiceName(c)) {
+      *choice = c;
+      return true;
+    }
+  }
+  return false;
+}
+
+nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train) {
+  switch (train.matmul) {
+    case MatmulChoice::kBlocked: return nn::MatmulKernel::kBlocked;
+    case MatmulChoice::kEigen: return nn::MatmulKernel::kEigen;
+    case MatmulChoice::kAuto: break;
+  }
+  return nn::BlockedMatmulAvailable() && train.threads == 1 ? nn::MatmulKernel::kBlocked : nn::MatmulKernel::kEigen;
+}
+
+namespace {
 
 std::string TomlString(const std::string& value) {
   std::string quoted = "\"";
@@ -530,6 +572,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("threads", std::to_string(train.threads));
   line("agent_threads", std::to_string(algo.agent_threads));
   line("batch_threads", std::to_string(algo.batch_threads));
+  line("matmul", TomlString(MatmulChoiceName(train.matmul)));
   return out;
 }
 

@@ -10,7 +10,9 @@
 #include <Eigen/Core>
 #include <fmt/format.h>
 
+#include "imbue/core/thread_team.h"
 #include "imbue/io/checkpoint.h"
+#include "imbue/nn/matmul.h"
 #include "imbue/io/files.h"
 #include "imbue/train/flops.h"
 #include "imbue/train/trainer.h"
@@ -53,11 +55,27 @@ void MeasureCheckpoint(const RunConfig& config, const Trainer& trainer, Training
 
 }  // namespace
 
-double MeasureProductGflops(int width, int batch, int repetitions) {
+double MeasureProductGflops(int width, int batch, int repetitions, int threads) {
   Eigen::MatrixXf w = Eigen::MatrixXf::Random(width, width);
   Eigen::MatrixXf x = Eigen::MatrixXf::Random(width, batch);
   Eigen::MatrixXf y(width, batch);
-  y.noalias() = w * x;  // Warm the caches and the thread pool.
+  // Eigen splits one product over its own threads; the blocked kernel is
+  // single-threaded, so the team splits the batch columns as
+  // train.batch_threads does.
+  const bool eigen_threads = nn::CurrentMatmulKernel() == nn::MatmulKernel::kEigen;
+  const int previous_eigen_threads = Eigen::nbThreads();
+  Eigen::setNbThreads(eigen_threads ? threads : 1);
+  ThreadTeam team(eigen_threads ? 1 : threads);
+  const int parts = team.size();
+  const auto product = [&] {
+    team.ForEach(parts, [&](int p) {
+      const Eigen::Index begin = static_cast<Eigen::Index>(batch) * p / parts;
+      const Eigen::Index end = static_cast<Eigen::Index>(batch) * (p + 1) / parts;
+      nn::Multiply(w, nn::Op::kPlain, x.middleCols(begin, end - begin), nn::Op::kPlain,
+                   y.middleCols(begin, end - begin), /*accumulate=*/false);
+    });
+  };
+  product();  // Warm the caches, the packing buffers and the threads.
   const double flops = 2.0 * width * width * batch;
   std::vector<double> rates;
   for (int r = 0; r < repetitions; ++r) {
@@ -65,12 +83,13 @@ double MeasureProductGflops(int width, int batch, int repetitions) {
     const auto start = std::chrono::steady_clock::now();
     double elapsed = 0;
     do {
-      y.noalias() = w * x;
+      product();
       ++count;
       elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     } while (elapsed < 0.05);
     rates.push_back(flops * count / elapsed / 1e9);
   }
+  Eigen::setNbThreads(previous_eigen_threads);
   return Median(rates);
 }
 
@@ -103,10 +122,8 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
   result.update_gflops = result.update_flops_per_iteration / std::max(result.update_seconds, 1e-12) / 1e9;
   // The ceiling uses every thread the run may use, whichever way it uses them.
   const int threads = std::max({config.train.threads, config.algo.agent_threads, config.algo.batch_threads});
-  Eigen::setNbThreads(threads);
-  result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9);
+  result.ceiling_gflops = MeasureProductGflops(config.algo.hidden_width, config.algo.batch_size, 9, threads);
   result.ceiling_threads = threads;
-  Eigen::setNbThreads(config.train.threads);
   result.projected_run_seconds = result.mean_seconds_per_iteration * config.train.iterations;
   MeasureCheckpoint(config, trainer, &result);
   return result;

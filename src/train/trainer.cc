@@ -48,6 +48,7 @@ Trainer::Trainer(const RunConfig& config)
   noise_rng_.Seed(seeds.noise);
   sample_rng_.Seed(seeds.sample);
   Eigen::setNbThreads(config.train.threads);
+  nn::SetMatmulKernel(ResolveMatmulKernel(config.train));
 }
 
 const IterationMetrics& Trainer::RunIteration() {

@@ -13,8 +13,17 @@
 #include "imbue/algo/exploration.h"
 #include "imbue/algo/maddpg.h"
 #include "imbue/env/grid_navigation.h"
+#include "imbue/nn/matmul.h"
 
 namespace imbue {
+
+// Which kernel computes the networks' matrix products (nn/matmul.h): the
+// blocked AVX-512 kernel, Eigen's products, or kAuto, the blocked kernel
+// where the build has it and Eigen's products where it does not or where
+// train.threads asks for Eigen's threads.
+enum class MatmulChoice { kAuto, kBlocked, kEigen };
+const char* MatmulChoiceName(MatmulChoice choice);
+bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice);
 
 struct TrainConfig {
   int iterations = 3000;
@@ -24,6 +33,7 @@ struct TrainConfig {
   int test_episodes = 10;          // Deterministic episodes per testing-return measurement.
   int checkpoint_interval = 0;     // Iterations between checkpoints (0: only at the end).
   int threads = 1;                 // Eigen threads inside each matrix product.
+  MatmulChoice matmul = MatmulChoice::kAuto;
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
 };
 
@@ -39,6 +49,9 @@ struct RunConfig {
   int replay_capacity = 2048;
   TrainConfig train;
 };
+
+// The kernel a run with this config uses.
+nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train);
 
 struct ConfigOverride {
   std::string key;    // Dotted path: "train.iterations", "agents[1].prior" or "agents.1.prior".

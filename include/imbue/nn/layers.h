@@ -7,6 +7,8 @@
 
 #include <Eigen/Core>
 
+#include "imbue/nn/matmul.h"
+
 namespace imbue::nn {
 
 template <class S>
@@ -26,21 +28,21 @@ bool AllFinite(const Eigen::DenseBase<X>& x) {
 // y = W x + b        W [out, in], b [out], x [in, B], y [out, B]
 template <class W, class B, class X, class Y>
 void LinearForward(const W& w, const B& b, const X& x, Y&& y) {
-  y.noalias() = w * x;
+  Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false);
   y.colwise() += b;
 }
 
 // dW += dy x^T; db += rowsum(dy)
 template <class DY, class X, class DW, class DB>
 void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db) {
-  dw.noalias() += dy * x.transpose();
+  Multiply(dy, Op::kPlain, x, Op::kTransposed, dw, /*accumulate=*/true);
   db.noalias() += dy.rowwise().sum();
 }
 
 // dx = W^T dy
 template <class W, class DY, class DX>
 void LinearBackwardInput(const W& w, const DY& dy, DX&& dx) {
-  dx.noalias() = w.transpose() * dy;
+  Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false);
 }
 
 // y = max(x, 0)

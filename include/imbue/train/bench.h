@@ -38,8 +38,10 @@ struct TrainingBenchmark {
 TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int warmup_iterations);
 
 // Median GFLOP/s of y = W x with W [width, width], x [width, batch], over
-// repetitions of about 50 ms each.
-double MeasureProductGflops(int width, int batch, int repetitions);
+// repetitions of about 50 ms each, on the current matrix kernel and threads
+// threads: Eigen's threads for Eigen's kernel, the batch split over a thread
+// team for the blocked one.
+double MeasureProductGflops(int width, int batch, int repetitions, int threads = 1);
 
 std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& results);
 

@@ -1,0 +1,275 @@
+#include "imbue/nn/matmul.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <stdexcept>
+#include <vector>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+namespace imbue::nn {
+namespace {
+
+#if defined(__AVX512F__)
+constexpr bool kBlockedBuilt = true;
+#else
+constexpr bool kBlockedBuilt = false;
+#endif
+
+// Constant-initialized, so no static initializer elsewhere can see it unset.
+std::atomic<MatmulKernel> current_kernel{kBlockedBuilt ? MatmulKernel::kBlocked : MatmulKernel::kEigen};
+
+}  // namespace
+
+bool BlockedMatmulAvailable() { return kBlockedBuilt; }
+
+void SetMatmulKernel(MatmulKernel kernel) {
+  if (kernel == MatmulKernel::kBlocked && !BlockedMatmulAvailable()) {
+    throw std::invalid_argument("the blocked matrix kernel needs a build for a CPU with AVX-512 (IMBUE_NATIVE=ON)");
+  }
+  current_kernel.store(kernel, std::memory_order_relaxed);
+}
+
+MatmulKernel CurrentMatmulKernel() { return current_kernel.load(std::memory_order_relaxed); }
+
+#if defined(__AVX512F__)
+namespace {
+
+using Index = Eigen::Index;
+
+// A 32 x 12 tile of C lives in 24 of the 32 zmm registers while the kernel
+// walks the depth: per step two loads of A, twelve broadcasts of B, 24 FMAs,
+// which keeps both of Zen 5's 512-bit FMA pipes busy (about 200 GFLOP/s on
+// cache-resident panels, near the core's peak).
+constexpr Index kTileRows = 32;
+constexpr Index kTileCols = 12;
+// Depth and row blocks: a packed 128 x 256 block of A (128 KB) stays in L2
+// while a 256 x 12 panel of B (12 KB) stays in L1; measured best among
+// depths 128-384 and row blocks 64-256 on the update's shapes.
+constexpr Index kDepthBlock = 256;
+constexpr Index kRowBlock = 128;
+// Columns of B packed at once, which bounds the B buffer at 1 MB.
+constexpr Index kColBlock = 1020;
+
+__mmask16 RowMask(Index rows) { return rows >= 16 ? __mmask16(0xFFFF) : rows <= 0 ? 0 : __mmask16((1u << rows) - 1); }
+
+// Transposes a 16 x 16 block held as 16 rows: afterwards rows[j][i] is the
+// old rows[i][j]. Three rounds of shuffles: 32-bit pairs, 64-bit pairs, then
+// 128-bit lanes.
+void Transpose16x16(__m512 rows[16]) {
+  __m512 pairs[16];
+  for (int i = 0; i < 8; ++i) {
+    pairs[2 * i] = _mm512_unpacklo_ps(rows[2 * i], rows[2 * i + 1]);
+    pairs[2 * i + 1] = _mm512_unpackhi_ps(rows[2 * i], rows[2 * i + 1]);
+  }
+  // quads[4 i + q], lane L: element 4 L + q of rows 4 i .. 4 i + 3.
+  __m512 quads[16];
+  for (int i = 0; i < 4; ++i) {
+    const __m512d lo = _mm512_castps_pd(pairs[4 * i]), lo2 = _mm512_castps_pd(pairs[4 * i + 2]);
+    const __m512d hi = _mm512_castps_pd(pairs[4 * i + 1]), hi2 = _mm512_castps_pd(pairs[4 * i + 3]);
+    quads[4 * i + 0] = _mm512_castpd_ps(_mm512_unpacklo_pd(lo, lo2));
+    quads[4 * i + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(lo, lo2));
+    quads[4 * i + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(hi, hi2));
+    quads[4 * i + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(hi, hi2));
+  }
+  for (int q = 0; q < 4; ++q) {
+    const __m512 low_lanes_0 = _mm512_shuffle_f32x4(quads[q], quads[4 + q], 0x44);
+    const __m512 high_lanes_0 = _mm512_shuffle_f32x4(quads[q], quads[4 + q], 0xEE);
+    const __m512 low_lanes_1 = _mm512_shuffle_f32x4(quads[8 + q], quads[12 + q], 0x44);
+    const __m512 high_lanes_1 = _mm512_shuffle_f32x4(quads[8 + q], quads[12 + q], 0xEE);
+    rows[q] = _mm512_shuffle_f32x4(low_lanes_0, low_lanes_1, 0x88);
+    rows[4 + q] = _mm512_shuffle_f32x4(low_lanes_0, low_lanes_1, 0xDD);
+    rows[8 + q] = _mm512_shuffle_f32x4(high_lanes_0, high_lanes_1, 0x88);
+    rows[12 + q] = _mm512_shuffle_f32x4(high_lanes_0, high_lanes_1, 0xDD);
+  }
+}
+
+// Writes the transpose of `count` stored vectors of `depth` contiguous floats
+// (source(v) + k, v < count <= 16) as depth rows of `width` floats at
+// target + k * stride: target[k * stride + v] = source(v)[k], zero for
+// count <= v < width. 16 x 16 blocks go through registers, so every read is
+// contiguous and every write a vector.
+template <class Source>
+void TransposeInto(Source source, Index count, Index depth, float* target, Index stride, Index width) {
+  const __mmask16 width_mask = RowMask(width);
+  for (Index k0 = 0; k0 < depth; k0 += 16) {
+    const Index steps = std::min<Index>(16, depth - k0);
+    const __mmask16 step_mask = RowMask(steps);
+    __m512 block[16];
+    for (Index v = 0; v < 16; ++v) {
+      block[v] = v < count ? _mm512_maskz_loadu_ps(step_mask, source(v) + k0) : _mm512_setzero_ps();
+    }
+    Transpose16x16(block);
+    for (Index k = 0; k < steps; ++k) _mm512_mask_storeu_ps(target + (k0 + k) * stride, width_mask, block[k]);
+  }
+}
+
+// Rows [row0, row0 + rows) x depth [k0, k0 + depth) of op(A), as panels of
+// kTileRows rows: panel p holds depth steps of kTileRows consecutive rows,
+// zero past the last row, so the kernel needs no row test inside its loop.
+void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, float* out) {
+  for (Index p = 0; p < rows; p += kTileRows) {
+    const Index valid = std::min(kTileRows, rows - p);
+    float* panel = out + p * depth;
+    if (!a.transposed) {
+      // Each depth step is a contiguous run of a column.
+      const __mmask16 upper = RowMask(valid), lower = RowMask(valid - 16);
+      for (Index k = 0; k < depth; ++k) {
+        const float* source = a.data + (row0 + p) + (k0 + k) * a.outer_stride;
+        _mm512_storeu_ps(panel + k * kTileRows, _mm512_maskz_loadu_ps(upper, source));
+        _mm512_storeu_ps(panel + k * kTileRows + 16, _mm512_maskz_loadu_ps(lower, source + 16));
+      }
+    } else {
+      // Row r of op(A) is column r of the stored matrix: contiguous in depth.
+      for (Index half = 0; half < kTileRows; half += 16) {
+        const auto column = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
+        TransposeInto(column, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
+      }
+    }
+  }
+}
+
+// Depth [k0, k0 + depth) x columns [col0, col0 + cols) of op(B), as panels of
+// kTileCols columns, zero past the last column.
+void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index col0, Index cols, float* out) {
+  for (Index p = 0; p < cols; p += kTileCols) {
+    const Index valid = std::min(kTileCols, cols - p);
+    float* panel = out + p * depth;
+    if (b.transposed) {
+      // Column j of op(B) is row j of the stored matrix: a depth step is contiguous.
+      const __mmask16 mask = RowMask(valid);
+      for (Index k = 0; k < depth; ++k) {
+        const float* source = b.data + (col0 + p) + (k0 + k) * b.outer_stride;
+        _mm512_mask_storeu_ps(panel + k * kTileCols, RowMask(kTileCols), _mm512_maskz_loadu_ps(mask, source));
+      }
+    } else {
+      const auto column = [&](Index v) { return b.data + k0 + (col0 + p + v) * b.outer_stride; };
+      TransposeInto(column, valid, depth, panel, kTileCols, kTileCols);
+    }
+  }
+}
+
+// C[rows, cols] (+)= packed A panel [32, depth] x packed B panel [depth, 12].
+// Only the valid rows and columns of C are read or written. kLowerHalf off
+// computes only the panel's first 16 rows, for a last panel of at most 16
+// (a 200-row layer ends in 8): half the FMAs where the rest would be padding.
+template <bool kAccumulate, bool kLowerHalf>
+void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs, float* c, Index ldc, Index rows,
+          Index cols) {
+  __m512 upper[kTileCols];
+  __m512 lower[kTileCols];
+  for (Index j = 0; j < kTileCols; ++j) {
+    upper[j] = _mm512_setzero_ps();
+    lower[j] = _mm512_setzero_ps();
+  }
+  for (Index k = 0; k < depth; ++k) {
+    const __m512 a_upper = _mm512_loadu_ps(lhs + k * kTileRows);
+    const __m512 a_lower = kLowerHalf ? _mm512_loadu_ps(lhs + k * kTileRows + 16) : _mm512_setzero_ps();
+#pragma GCC unroll 12
+    for (Index j = 0; j < kTileCols; ++j) {
+      const __m512 b = _mm512_set1_ps(rhs[k * kTileCols + j]);
+      upper[j] = _mm512_fmadd_ps(a_upper, b, upper[j]);
+      if constexpr (kLowerHalf) lower[j] = _mm512_fmadd_ps(a_lower, b, lower[j]);
+    }
+  }
+  const __mmask16 upper_mask = RowMask(rows);
+  const __mmask16 lower_mask = RowMask(rows - 16);
+  for (Index j = 0; j < cols; ++j) {
+    float* column = c + j * ldc;
+    if constexpr (kAccumulate) {
+      upper[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(upper_mask, column), upper[j]);
+    }
+    _mm512_mask_storeu_ps(column, upper_mask, upper[j]);
+    if constexpr (kLowerHalf) {
+      if constexpr (kAccumulate) {
+        lower[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(lower_mask, column + 16), lower[j]);
+      }
+      _mm512_mask_storeu_ps(column + 16, lower_mask, lower[j]);
+    }
+  }
+}
+
+using TileFn = void (*)(Index, const float*, const float*, float*, Index, Index, Index);
+
+TileFn TileFor(bool accumulate, Index rows) {
+  if (rows > 16) return accumulate ? &Tile<true, true> : &Tile<false, true>;
+  return accumulate ? &Tile<true, false> : &Tile<false, false>;
+}
+
+// Packing buffers per thread, 64-byte aligned; they grow to the largest shape
+// seen and are then reused.
+struct PackBuffers {
+  std::vector<float, Eigen::aligned_allocator<float>> lhs;
+  std::vector<float, Eigen::aligned_allocator<float>> rhs;
+};
+
+PackBuffers& ThreadPackBuffers() {
+  thread_local PackBuffers buffers;
+  return buffers;
+}
+
+Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
+
+}  // namespace
+
+void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+  const Index m = a.op_rows();
+  const Index n = b.op_cols();
+  const Index depth = a.op_cols();
+  if (b.op_rows() != depth || ldc < m) {
+    throw std::invalid_argument("BlockedMatmul: operand shapes do not match");
+  }
+  if (m == 0 || n == 0) return;
+  if (depth == 0) {
+    if (!accumulate) {
+      for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
+    }
+    return;
+  }
+  PackBuffers& buffers = ThreadPackBuffers();
+  const Index depth_block = std::min(kDepthBlock, depth);
+  const Index col_block = std::min(kColBlock, n);
+  const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * depth_block;
+  const Index rhs_size = RoundUp(col_block, kTileCols) * depth_block;
+  if (static_cast<Index>(buffers.lhs.size()) < lhs_size) buffers.lhs.resize(lhs_size);
+  if (static_cast<Index>(buffers.rhs.size()) < rhs_size) buffers.rhs.resize(rhs_size);
+  float* packed_lhs = buffers.lhs.data();
+  float* packed_rhs = buffers.rhs.data();
+
+  // Every element of C sums its depth blocks in order, each block from zero:
+  // the same order whatever the thread, so results repeat bit for bit.
+  for (Index col0 = 0; col0 < n; col0 += col_block) {
+    const Index cols = std::min(col_block, n - col0);
+    for (Index k0 = 0; k0 < depth; k0 += depth_block) {
+      const Index steps = std::min(depth_block, depth - k0);
+      PackRhs(b, k0, steps, col0, cols, packed_rhs);
+      const bool add = accumulate || k0 > 0;
+      for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
+        const Index rows = std::min(kRowBlock, m - row0);
+        PackLhs(a, row0, rows, k0, steps, packed_lhs);
+        for (Index jp = 0; jp < cols; jp += kTileCols) {
+          const Index tile_cols = std::min(kTileCols, cols - jp);
+          for (Index ip = 0; ip < rows; ip += kTileRows) {
+            const Index tile_rows = std::min(kTileRows, rows - ip);
+            float* tile = c + (row0 + ip) + (col0 + jp) * ldc;
+            TileFor(add, tile_rows)(steps, packed_lhs + ip * steps, packed_rhs + jp * steps, tile, ldc, tile_rows,
+                                    tile_cols);
+          }
+        }
+      }
+    }
+  }
+}
+
+#else
+
+void BlockedMatmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool) {
+  throw std::invalid_argument("the blocked matrix kernel needs a build for a CPU with AVX-512 (IMBUE_NATIVE=ON)");
+}
+
+#endif
+
+}  // namespace imbue::nn

@@ -1,0 +1,222 @@
+// The blocked matrix kernel of nn/matmul.h against a double-precision
+// reference, at every edge its tiling has (rows around 16 and 32, columns
+// around 12, depths around its 256-step blocks), in all four transpose forms,
+// assigning and accumulating, inside larger storage; and the dispatch of
+// nn::Multiply between it and Eigen.
+
+#include "imbue/nn/matmul.h"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <thread>
+#include <tuple>
+
+#include <gtest/gtest.h>
+
+#include "imbue/core/rng.h"
+
+namespace imbue::nn {
+namespace {
+
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::MatrixXf;
+
+// Restores the process's kernel after a test that changes it.
+class KernelGuard {
+ public:
+  KernelGuard() : previous_(CurrentMatmulKernel()) {}
+  ~KernelGuard() { SetMatmulKernel(previous_); }
+
+ private:
+  MatmulKernel previous_;
+};
+
+MatrixXf RandomMatrix(Index rows, Index cols, uint64_t seed) {
+  Rng rng(seed);
+  MatrixXf m(rows, cols);
+  for (Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+  return m;
+}
+
+MatrixXd Op(const MatrixXf& m, bool transposed) {
+  return transposed ? MatrixXd(m.cast<double>().transpose()) : MatrixXd(m.cast<double>());
+}
+
+// Every floating-point summation of k products, in any order, with or without
+// FMA, is within gamma(k + 1) * sum |a_i b_i| of the exact sum (Higham,
+// Accuracy and Stability of Numerical Algorithms, section 3.1); one more term
+// covers the add into an accumulated C.
+double Gamma(Index terms) {
+  const double u = std::numeric_limits<float>::epsilon() / 2;
+  return (terms + 2) * u / (1 - (terms + 2) * u);
+}
+
+// Checks c against op(a) op(b) (+ c0 when accumulating), entry by entry, with
+// the rigorous bound above; an indexing mistake is off by O(1).
+void ExpectProductNear(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb, const MatrixXf& c0, bool accumulate,
+                       const float* c, Index ldc, const std::string& what) {
+  const MatrixXd lhs = Op(a, ta), rhs = Op(b, tb);
+  const MatrixXd exact = lhs * rhs + (accumulate ? MatrixXd(c0.cast<double>()) : MatrixXd::Zero(lhs.rows(), rhs.cols()));
+  const MatrixXd magnitude = lhs.cwiseAbs() * rhs.cwiseAbs() +
+                             (accumulate ? MatrixXd(c0.cast<double>().cwiseAbs()) : MatrixXd::Zero(lhs.rows(), rhs.cols()));
+  const double gamma = Gamma(lhs.cols());
+  int failures = 0;
+  for (Index j = 0; j < exact.cols(); ++j) {
+    for (Index i = 0; i < exact.rows(); ++i) {
+      const double error = std::abs(c[i + j * ldc] - exact(i, j));
+      if (error > gamma * magnitude(i, j) + 1e-30 && ++failures <= 3) {
+        ADD_FAILURE() << what << ": C(" << i << ", " << j << ") = " << c[i + j * ldc] << ", exact " << exact(i, j)
+                      << ", bound " << gamma * magnitude(i, j);
+      }
+    }
+  }
+  EXPECT_EQ(failures, 0) << what;
+}
+
+MatmulOperand OperandOf(const MatrixXf& storage, Index rows, Index cols, bool transposed) {
+  return {storage.data(), rows, cols, storage.rows(), transposed};
+}
+
+TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  const Index row_counts[] = {1, 15, 16, 17, 31, 32, 33, 129, 200};
+  const Index col_counts[] = {1, 11, 12, 13, 25, 256};
+  const Index depths[] = {1, 17, 255, 256, 257, 700};
+  uint64_t seed = 1;
+  for (Index m : row_counts) {
+    for (Index n : col_counts) {
+      for (Index k : depths) {
+        for (int form = 0; form < 4; ++form) {
+          const bool ta = form & 1, tb = form & 2;
+          const bool accumulate = (m + n + k + form) % 2 == 0;
+          // Stored inside larger matrices (outer stride above the rows), so a
+          // kernel that assumes packed storage reads the wrong entries.
+          const MatrixXf a_store = RandomMatrix((ta ? k : m) + 3, ta ? m : k, ++seed);
+          const MatrixXf b_store = RandomMatrix((tb ? n : k) + 5, tb ? k : n, ++seed);
+          const MatrixXf a = a_store.topRows(ta ? k : m), b = b_store.topRows(tb ? n : k);
+          const Index ldc = m + 7;
+          MatrixXf c_store = RandomMatrix(ldc, n + 1, ++seed);
+          const MatrixXf before = c_store;
+          const MatrixXf c0 = c_store.topLeftCorner(m, n);
+          BlockedMatmul(OperandOf(a_store, a.rows(), a.cols(), ta), OperandOf(b_store, b.rows(), b.cols(), tb),
+                        c_store.data(), ldc, accumulate);
+          const std::string what = ::testing::PrintToString(std::make_tuple(m, n, k, ta, tb, accumulate));
+          ExpectProductNear(a, ta, b, tb, c0, accumulate, c_store.data(), ldc, what);
+          // Nothing outside C [m, n] is touched: not the rows below it, not the column after.
+          EXPECT_EQ(c_store.bottomRows(ldc - m), before.bottomRows(ldc - m)) << what;
+          EXPECT_EQ(c_store.col(n), before.col(n)) << what;
+        }
+      }
+    }
+  }
+}
+
+TEST(BlockedMatmul, ZeroDepthAssignsZeroOrLeavesTheSum) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  const MatrixXf a(20, 0), b(0, 13);
+  MatrixXf c = RandomMatrix(20, 13, 4);
+  const MatrixXf before = c;
+  BlockedMatmul(OperandOf(a, 20, 0, false), OperandOf(b, 0, 13, false), c.data(), 20, /*accumulate=*/true);
+  EXPECT_EQ(c, before);
+  BlockedMatmul(OperandOf(a, 20, 0, false), OperandOf(b, 0, 13, false), c.data(), 20, /*accumulate=*/false);
+  EXPECT_TRUE(c.isZero(0));
+}
+
+TEST(BlockedMatmul, RefusesMismatchedShapes) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  const MatrixXf a = RandomMatrix(32, 20, 1), b = RandomMatrix(21, 12, 2);
+  MatrixXf c(32, 12);
+  EXPECT_THROW(BlockedMatmul(OperandOf(a, 32, 20, false), OperandOf(b, 21, 12, false), c.data(), 32, false),
+               std::invalid_argument);
+  const MatrixXf b_ok = RandomMatrix(20, 12, 3);
+  EXPECT_THROW(BlockedMatmul(OperandOf(a, 32, 20, false), OperandOf(b_ok, 20, 12, false), c.data(), 31, false),
+               std::invalid_argument);
+}
+
+TEST(BlockedMatmul, RepeatsBitForBitOnAnyThread) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  const MatrixXf a = RandomMatrix(700, 700, 5), b = RandomMatrix(700, 256, 6);
+  MatrixXf first(700, 256), again(700, 256), elsewhere(700, 256);
+  BlockedMatmul(OperandOf(a, 700, 700, true), OperandOf(b, 700, 256, false), first.data(), 700, false);
+  BlockedMatmul(OperandOf(a, 700, 700, true), OperandOf(b, 700, 256, false), again.data(), 700, false);
+  std::thread other([&] {
+    BlockedMatmul(OperandOf(a, 700, 700, true), OperandOf(b, 700, 256, false), elsewhere.data(), 700, false);
+  });
+  other.join();
+  EXPECT_EQ(std::memcmp(first.data(), again.data(), first.size() * sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(first.data(), elsewhere.data(), first.size() * sizeof(float)), 0);
+}
+
+TEST(Multiply, UsesTheBlockedKernelAboveItsMinimumSizesAndEigenBelow) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  KernelGuard guard;
+  SetMatmulKernel(MatmulKernel::kBlocked);
+  const Index shapes[][3] = {{64, 64, 64}, {kBlockedMinRows - 1, 64, 64}, {64, kBlockedMinCols - 1, 64},
+                             {64, 64, kBlockedMinDepth - 1}, {3, 256, 200}, {200, 1, 200}};
+  for (const auto& shape : shapes) {
+    const Index m = shape[0], n = shape[1], k = shape[2];
+    const MatrixXf a = RandomMatrix(k, m, 7), b = RandomMatrix(k, n, 8);  // used as a^T b
+    MatrixXf via_multiply(m, n), via_blocked(m, n), via_eigen(m, n);
+    Multiply(a, Op::kTransposed, b, Op::kPlain, via_multiply, false);
+    BlockedMatmul(OperandOf(a, k, m, true), OperandOf(b, k, n, false), via_blocked.data(), m, false);
+    via_eigen.noalias() = a.transpose() * b;
+    const bool blocked = m >= kBlockedMinRows && n >= kBlockedMinCols && k >= kBlockedMinDepth;
+    const MatrixXf& expected = blocked ? via_blocked : via_eigen;
+    EXPECT_EQ(std::memcmp(via_multiply.data(), expected.data(), expected.size() * sizeof(float)), 0)
+        << m << " x " << n << " x " << k << (blocked ? " should use the blocked kernel" : " should use Eigen");
+  }
+  // The two kernels round differently on a large product, so the tests above
+  // can tell them apart.
+  const MatrixXf a = RandomMatrix(300, 300, 9), b = RandomMatrix(300, 64, 10);
+  MatrixXf blocked(300, 64), eigen(300, 64);
+  Multiply(a, Op::kPlain, b, Op::kPlain, blocked, false);
+  eigen.noalias() = a * b;
+  EXPECT_NE(std::memcmp(blocked.data(), eigen.data(), eigen.size() * sizeof(float)), 0);
+}
+
+TEST(Multiply, EigenKernelGivesEigensProductInEveryForm) {
+  KernelGuard guard;
+  SetMatmulKernel(MatmulKernel::kEigen);
+  const MatrixXf a = RandomMatrix(64, 64, 11), b = RandomMatrix(64, 64, 12);
+  MatrixXf c = RandomMatrix(64, 64, 13), expected = c;
+  Multiply(a, Op::kPlain, b, Op::kTransposed, c, /*accumulate=*/true);
+  expected.noalias() += a * b.transpose();
+  EXPECT_EQ(c, expected);
+  Multiply(a, Op::kTransposed, b, Op::kTransposed, c, /*accumulate=*/false);
+  expected.noalias() = a.transpose() * b.transpose();
+  EXPECT_EQ(c, expected);
+}
+
+TEST(Multiply, WorksOnColumnBlocksAndResizesItsResult) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  KernelGuard guard;
+  SetMatmulKernel(MatmulKernel::kBlocked);
+  const MatrixXf w = RandomMatrix(100, 80, 14), x = RandomMatrix(80, 256, 15);
+  MatrixXf y = MatrixXf::Zero(100, 256);
+  Multiply(w, Op::kPlain, x.middleCols(128, 128), Op::kPlain, y.middleCols(128, 128), false);
+  EXPECT_TRUE(y.leftCols(128).isZero(0));
+  ExpectProductNear(w, false, x.middleCols(128, 128), false, MatrixXf(), false, y.data() + 128 * 100, 100, "block");
+  MatrixXf resized;  // empty: Multiply sizes it, as Eigen's assignment does
+  Multiply(w, Op::kPlain, x, Op::kPlain, resized, false);
+  ASSERT_EQ(resized.rows(), 100);
+  ASSERT_EQ(resized.cols(), 256);
+  ExpectProductNear(w, false, x, false, MatrixXf(), false, resized.data(), 100, "resized");
+}
+
+TEST(SetMatmulKernel, RefusesTheBlockedKernelWhereTheBuildLacksIt) {
+  KernelGuard guard;
+  if (BlockedMatmulAvailable()) {
+    SetMatmulKernel(MatmulKernel::kBlocked);
+    EXPECT_EQ(CurrentMatmulKernel(), MatmulKernel::kBlocked);
+  } else {
+    EXPECT_THROW(SetMatmulKernel(MatmulKernel::kBlocked), std::invalid_argument);
+    EXPECT_EQ(CurrentMatmulKernel(), MatmulKernel::kEigen);
+  }
+  SetMatmulKernel(MatmulKernel::kEigen);
+  EXPECT_EQ(CurrentMatmulKernel(), MatmulKernel::kEigen);
+}
+
+}  // namespace
+}  // namespace imbue::nn
