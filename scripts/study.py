@@ -72,6 +72,8 @@ def main():
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1])
     parser.add_argument("--variant", action="append", required=True, help="NAME=PRESET key=value ...")
+    parser.add_argument("--set", dest="common_sets", action="append", default=[], metavar="KEY=VALUE",
+                        help="an override for every variant, applied before the variant's own")
     parser.add_argument("--table", help="append the rows to this file")
     args = parser.parse_args()
     rows = []
@@ -79,7 +81,7 @@ def main():
         name, preset, sets = parse_variant(text)
         for seed in args.seeds:
             start = time.time()
-            evaluation, summary = train_and_evaluate(args, name, preset, sets, seed)
+            evaluation, summary = train_and_evaluate(args, name, preset, args.common_sets + sets, seed)
             rows.append(row(name, seed, evaluation, summary))
             print(rows[-1], f"({time.time() - start:.0f} s)", flush=True)
     if args.table:

@@ -113,6 +113,28 @@ TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
   }
 }
 
+TEST(BlockedMatmul, MatrixVectorPathAtEveryChunking) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  // One plain column: rows in chunks of at most 16 vectors (256 rows), so 700
+  // rows are three chunks and 257 two, the last vector of each masked.
+  uint64_t seed = 100;
+  for (Index m : {16, 17, 200, 256, 257, 700, 1000}) {
+    for (Index k : {16, 33, 700}) {
+      for (bool accumulate : {false, true}) {
+        const MatrixXf a_store = RandomMatrix(m + 3, k, ++seed);
+        const MatrixXf x = RandomMatrix(k, 1, ++seed);
+        MatrixXf y_store = RandomMatrix(m + 2, 1, ++seed);
+        const MatrixXf before = y_store;
+        BlockedMatmul(OperandOf(a_store, m, k, false), OperandOf(x, k, 1, false), y_store.data(), m + 2, accumulate);
+        const std::string what = ::testing::PrintToString(std::make_tuple(m, k, accumulate));
+        ExpectProductNear(a_store.topRows(m), false, x, false, before.topRows(m), accumulate, y_store.data(), m + 2,
+                          what);
+        EXPECT_EQ(y_store.bottomRows(2), before.bottomRows(2)) << what;
+      }
+    }
+  }
+}
+
 TEST(BlockedMatmul, ZeroDepthAssignsZeroOrLeavesTheSum) {
   if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
   const MatrixXf a(20, 0), b(0, 13);
@@ -167,6 +189,12 @@ TEST(Multiply, UsesTheBlockedKernelAboveItsMinimumSizesAndEigenBelow) {
     EXPECT_EQ(std::memcmp(via_multiply.data(), expected.data(), expected.size() * sizeof(float)), 0)
         << m << " x " << n << " x " << k << (blocked ? " should use the blocked kernel" : " should use Eigen");
   }
+  // One plain column is the matrix-vector path of the blocked kernel.
+  const MatrixXf w = RandomMatrix(200, 200, 16), x = RandomMatrix(200, 1, 17);
+  MatrixXf via_multiply(200, 1), via_blocked(200, 1);
+  Multiply(w, Op::kPlain, x, Op::kPlain, via_multiply, false);
+  BlockedMatmul(OperandOf(w, 200, 200, false), OperandOf(x, 200, 1, false), via_blocked.data(), 200, false);
+  EXPECT_EQ(std::memcmp(via_multiply.data(), via_blocked.data(), 200 * sizeof(float)), 0);
   // The two kernels round differently on a large product, so the tests above
   // can tell them apart.
   const MatrixXf a = RandomMatrix(300, 300, 9), b = RandomMatrix(300, 64, 10);

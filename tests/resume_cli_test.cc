@@ -252,11 +252,11 @@ TEST_F(ResumeCli, ResumeCompletesAndThenReportsAlreadyComplete) {
 }
 
 TEST_F(ResumeCli, ACheckpointFromBeforeAKeyExistedResumesWithThatKeysDefault) {
-  // A run written before train.batch_threads existed: neither its config.toml
-  // nor its checkpoint's CONF names the key, and the run used its default.
+  // A run written before train.matmul existed: neither its config.toml nor
+  // its checkpoint's CONF names the key, and the run used its default.
   TempDir dir;
   const fs::path run = Copy(dir, "run");
-  const std::string key_line = "batch_threads = 1\n";
+  const std::string key_line = "matmul = \"auto\"\n";
   WriteAll((run / "config.toml").string(), Replace(ReadAll((run / "config.toml").string()), key_line, ""));
   Checkpoint old = LoadOrFail((run / "checkpoint.bin").string());
   old.config_toml = Replace(old.config_toml, key_line, "");
@@ -280,10 +280,10 @@ TEST_F(ResumeCli, ACheckpointFromBeforeAKeyExistedResumesWithThatKeysDefault) {
   // Still refused: a key that is present and differs.
   const fs::path edited = Copy(dir, "edited");
   WriteAll((edited / "config.toml").string(),
-           Replace(ReadAll((edited / "config.toml").string()), key_line, "batch_threads = 2\n"));
+           Replace(ReadAll((edited / "config.toml").string()), key_line, "matmul = \"eigen\"\n"));
   const CliResult refused = RunCli({"train", "--resume", edited.string(), "-q"}, dir);
   EXPECT_EQ(refused.exit_code, 2);
-  EXPECT_NE(refused.err.find("batch_threads = 2"), std::string::npos) << refused.err;
+  EXPECT_NE(refused.err.find("matmul = \"eigen\""), std::string::npos) << refused.err;
 }
 
 TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {

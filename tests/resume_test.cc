@@ -55,7 +55,7 @@ void PrintTo(const ResumeCase& c, std::ostream* out) { *out << c.name; }
 
 std::vector<ResumeCase> ResumeCases() {
   return {
-      {"Single", "paper-single.toml", {}},
+      {"Single", "paper-single.toml", {{"train.batch_threads", "1"}}},
       {"SingleGumbel", "paper-single.toml", {{"explore.kind", "gumbel"}}},
       // 40 transitions: the ring wraps during iteration 3, mid-iteration.
       {"SingleReplayWraps", "paper-single.toml", {{"replay.capacity", "40"}}},

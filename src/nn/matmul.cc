@@ -1,9 +1,11 @@
 #include "imbue/nn/matmul.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cstring>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #if defined(__AVX512F__)
@@ -213,6 +215,57 @@ PackBuffers& ThreadPackBuffers() {
 
 Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
 
+// y[16 kVectors rows] (+)= A[those rows, depth] x, A plain with column
+// stride lda; the last vector's rows are masked. One accumulator per vector
+// and one FMA per vector and depth step: up to 16 vectors keep both FMA pipes
+// busy and every load a full line, where the general kernel would pad one
+// column to twelve.
+template <int kVectors>
+void MatrixVectorRows(const float* a, Index lda, Index depth, const float* x, float* y, __mmask16 last_mask,
+                      bool accumulate) {
+  __m512 sums[kVectors];
+  for (int v = 0; v < kVectors; ++v) sums[v] = _mm512_setzero_ps();
+  for (Index k = 0; k < depth; ++k) {
+    const float* column = a + k * lda;
+    const __m512 xk = _mm512_set1_ps(x[k]);
+#pragma GCC unroll 16
+    for (int v = 0; v < kVectors - 1; ++v) sums[v] = _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * v), xk, sums[v]);
+    sums[kVectors - 1] =
+        _mm512_fmadd_ps(_mm512_maskz_loadu_ps(last_mask, column + 16 * (kVectors - 1)), xk, sums[kVectors - 1]);
+  }
+  for (int v = 0; v < kVectors; ++v) {
+    const __mmask16 mask = v == kVectors - 1 ? last_mask : __mmask16(0xFFFF);
+    __m512 value = sums[v];
+    if (accumulate) value = _mm512_add_ps(_mm512_maskz_loadu_ps(mask, y + 16 * v), value);
+    _mm512_mask_storeu_ps(y + 16 * v, mask, value);
+  }
+}
+
+using MatrixVectorFn = void (*)(const float*, Index, Index, const float*, float*, __mmask16, bool);
+
+template <int... kCounts>
+constexpr auto MatrixVectorTable(std::integer_sequence<int, kCounts...>) {
+  return std::array<MatrixVectorFn, sizeof...(kCounts)>{&MatrixVectorRows<kCounts + 1>...};
+}
+
+constexpr Index kMatrixVectorMaxVectors = 16;
+constexpr auto kMatrixVectorKernels = MatrixVectorTable(std::make_integer_sequence<int, kMatrixVectorMaxVectors>());
+
+// y [m] (+)= A [m, depth] x, rows in chunks of at most 16 vectors, as even
+// as the vector count allows.
+void MatrixVector(const float* a, Index lda, Index m, Index depth, const float* x, float* y, bool accumulate) {
+  const Index vectors = (m + 15) / 16;
+  const Index chunks = (vectors + kMatrixVectorMaxVectors - 1) / kMatrixVectorMaxVectors;
+  Index row = 0;
+  for (Index chunk = 0; chunk < chunks; ++chunk) {
+    const Index chunk_vectors = vectors * (chunk + 1) / chunks - vectors * chunk / chunks;
+    const Index rows = std::min(16 * chunk_vectors, m - row);
+    const __mmask16 last_mask = RowMask(rows - 16 * (chunk_vectors - 1));
+    kMatrixVectorKernels[chunk_vectors - 1](a + row, lda, depth, x, y + row, last_mask, accumulate);
+    row += rows;
+  }
+}
+
 }  // namespace
 
 void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
@@ -227,6 +280,10 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
     if (!accumulate) {
       for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
     }
+    return;
+  }
+  if (n == 1 && !a.transposed && !b.transposed) {
+    MatrixVector(a.data, a.outer_stride, m, depth, b.data, c, accumulate);
     return;
   }
   PackBuffers& buffers = ThreadPackBuffers();

@@ -44,15 +44,17 @@ struct MatmulOperand {
 
 // C [op(A).rows, op(B).cols] with column stride ldc: C = op(A) op(B), or
 // C += op(A) op(B) when accumulate. Uses the blocked kernel; callers check
-// BlockedMatmulAvailable(). Each thread packs into its own buffers, which grow
+// BlockedMatmulAvailable(). One plain column of B takes a matrix-vector path
+// that packs nothing. Each thread packs into its own buffers, which grow
 // on first use and are then reused, so repeated shapes allocate nothing.
 void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate);
 
 // Below these sizes the blocked kernel's padding to 32 x 12 tiles costs more
-// than it saves (an output layer has 1-3 rows; a rollout multiplies one column).
+// than it saves (an output layer has 1-3 rows, an input layer a few columns).
+// A single plain column is the exception: it has its own matrix-vector path.
 inline constexpr Eigen::Index kBlockedMinRows = 16;
-inline constexpr Eigen::Index kBlockedMinCols = 12;
-inline constexpr Eigen::Index kBlockedMinDepth = 16;
+inline constexpr Eigen::Index kBlockedMinCols = 4;
+inline constexpr Eigen::Index kBlockedMinDepth = 4;
 
 namespace detail {
 
@@ -81,8 +83,10 @@ void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate) 
   if constexpr (detail::kPlainFloatStorage<A> && detail::kPlainFloatStorage<B> && detail::kPlainFloatStorage<CT>) {
     const MatmulOperand lhs = detail::Operand(a, op_a == Op::kTransposed);
     const MatmulOperand rhs = detail::Operand(b, op_b == Op::kTransposed);
+    // One plain column (a rollout's step) takes the kernel's matrix-vector path.
+    const bool matrix_vector = rhs.op_cols() == 1 && !lhs.transposed && !rhs.transposed;
     if (CurrentMatmulKernel() == MatmulKernel::kBlocked && lhs.op_rows() >= kBlockedMinRows &&
-        rhs.op_cols() >= kBlockedMinCols && lhs.op_cols() >= kBlockedMinDepth) {
+        (rhs.op_cols() >= kBlockedMinCols || matrix_vector) && lhs.op_cols() >= kBlockedMinDepth) {
       if (!accumulate) c.resize(lhs.op_rows(), rhs.op_cols());
       BlockedMatmul(lhs, rhs, c.data(), c.outerStride(), accumulate);
       return;
