@@ -116,10 +116,12 @@ TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
 TEST(BlockedMatmul, MatrixVectorPathAtEveryChunking) {
   if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
   // One plain column: rows in chunks of at most 16 vectors (256 rows), so 700
-  // rows are three chunks and 257 two, the last vector of each masked.
+  // rows are three chunks and 257 two, the last vector of each masked; depths
+  // that leave 1-3 steps after the alternating accumulators.
   uint64_t seed = 100;
-  for (Index m : {16, 17, 200, 256, 257, 700, 1000}) {
-    for (Index k : {16, 33, 700}) {
+  // Below 8 vectors the depth steps alternate between 2 or 4 accumulators.
+  for (Index m : {1, 3, 16, 17, 50, 64, 65, 127, 200, 256, 257, 700, 1000}) {
+    for (Index k : {4, 5, 7, 16, 33, 700}) {
       for (bool accumulate : {false, true}) {
         const MatrixXf a_store = RandomMatrix(m + 3, k, ++seed);
         const MatrixXf x = RandomMatrix(k, 1, ++seed);

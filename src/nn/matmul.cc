@@ -53,8 +53,6 @@ constexpr Index kTileCols = 12;
 // depths 128-384 and row blocks 64-256 on the update's shapes.
 constexpr Index kDepthBlock = 256;
 constexpr Index kRowBlock = 128;
-// Columns of B packed at once, which bounds the B buffer at 1 MB.
-constexpr Index kColBlock = 1020;
 
 __mmask16 RowMask(Index rows) { return rows >= 16 ? __mmask16(0xFFFF) : rows <= 0 ? 0 : __mmask16((1u << rows) - 1); }
 
@@ -154,13 +152,18 @@ void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index col0, Index co
   }
 }
 
-// C[rows, cols] (+)= packed A panel [32, depth] x packed B panel [depth, 12].
+// C[rows, cols] (+)= packed A panel [32, depth] x B panel [depth, 12].
 // Only the valid rows and columns of C are read or written. kLowerHalf off
 // computes only the panel's first 16 rows, for a last panel of at most 16
 // (a 200-row layer ends in 8): half the FMAs where the rest would be padding.
-template <bool kAccumulate, bool kLowerHalf>
-void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs, float* c, Index ldc, Index rows,
-          Index cols) {
+// B is read where it lies, as kColumnsContiguous says: element (k, j) at
+// rhs[k + j * rhs_stride] (a plain matrix) or rhs[k * rhs_stride + j] (a
+// transposed one, or a packed panel with stride 12). A 12-column panel of
+// depth 256 is 12 KB and stays in L1 while the kernel walks the row panels,
+// so packing B would only copy it.
+template <bool kAccumulate, bool kLowerHalf, bool kColumnsContiguous>
+void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs, Index rhs_stride, float* c,
+          Index ldc, Index rows, Index cols) {
   __m512 upper[kTileCols];
   __m512 lower[kTileCols];
   for (Index j = 0; j < kTileCols; ++j) {
@@ -172,7 +175,7 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
     const __m512 a_lower = kLowerHalf ? _mm512_loadu_ps(lhs + k * kTileRows + 16) : _mm512_setzero_ps();
 #pragma GCC unroll 12
     for (Index j = 0; j < kTileCols; ++j) {
-      const __m512 b = _mm512_set1_ps(rhs[k * kTileCols + j]);
+      const __m512 b = _mm512_set1_ps(kColumnsContiguous ? rhs[k + j * rhs_stride] : rhs[k * rhs_stride + j]);
       upper[j] = _mm512_fmadd_ps(a_upper, b, upper[j]);
       if constexpr (kLowerHalf) lower[j] = _mm512_fmadd_ps(a_lower, b, lower[j]);
     }
@@ -194,11 +197,12 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
   }
 }
 
-using TileFn = void (*)(Index, const float*, const float*, float*, Index, Index, Index);
+using TileFn = void (*)(Index, const float*, const float*, Index, float*, Index, Index, Index);
 
+template <bool kColumnsContiguous>
 TileFn TileFor(bool accumulate, Index rows) {
-  if (rows > 16) return accumulate ? &Tile<true, true> : &Tile<false, true>;
-  return accumulate ? &Tile<true, false> : &Tile<false, false>;
+  if (rows > 16) return accumulate ? &Tile<true, true, kColumnsContiguous> : &Tile<false, true, kColumnsContiguous>;
+  return accumulate ? &Tile<true, false, kColumnsContiguous> : &Tile<false, false, kColumnsContiguous>;
 }
 
 // Packing buffers per thread, 64-byte aligned; they grow to the largest shape
@@ -216,26 +220,43 @@ PackBuffers& ThreadPackBuffers() {
 Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
 
 // y[16 kVectors rows] (+)= A[those rows, depth] x, A plain with column
-// stride lda; the last vector's rows are masked. One accumulator per vector
-// and one FMA per vector and depth step: up to 16 vectors keep both FMA pipes
-// busy and every load a full line, where the general kernel would pad one
-// column to twelve.
+// stride lda; the last vector's rows are masked. One FMA per vector and depth
+// step: up to 16 vectors keep both FMA pipes busy and every load a full line,
+// where the general kernel would pad one column to twelve. With few vectors
+// (an output layer of 3 rows) one accumulator per vector would wait on the
+// FMA latency every step, so kChains accumulators take alternate depth steps
+// and are summed at the end, always in the same order.
 template <int kVectors>
 void MatrixVectorRows(const float* a, Index lda, Index depth, const float* x, float* y, __mmask16 last_mask,
                       bool accumulate) {
-  __m512 sums[kVectors];
-  for (int v = 0; v < kVectors; ++v) sums[v] = _mm512_setzero_ps();
-  for (Index k = 0; k < depth; ++k) {
+  constexpr int kChains = kVectors >= 8 ? 1 : kVectors >= 4 ? 2 : 4;
+  __m512 sums[kChains][kVectors];
+  for (int chain = 0; chain < kChains; ++chain) {
+    for (int v = 0; v < kVectors; ++v) sums[chain][v] = _mm512_setzero_ps();
+  }
+  const auto step = [&](Index k, __m512* chain_sums) {
     const float* column = a + k * lda;
     const __m512 xk = _mm512_set1_ps(x[k]);
 #pragma GCC unroll 16
-    for (int v = 0; v < kVectors - 1; ++v) sums[v] = _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * v), xk, sums[v]);
-    sums[kVectors - 1] =
-        _mm512_fmadd_ps(_mm512_maskz_loadu_ps(last_mask, column + 16 * (kVectors - 1)), xk, sums[kVectors - 1]);
+    for (int v = 0; v < kVectors - 1; ++v) {
+      chain_sums[v] = _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * v), xk, chain_sums[v]);
+    }
+    chain_sums[kVectors - 1] = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(last_mask, column + 16 * (kVectors - 1)), xk,
+                                               chain_sums[kVectors - 1]);
+  };
+  Index k = 0;
+  for (; k + kChains <= depth; k += kChains) {
+#pragma GCC unroll 4
+    for (int chain = 0; chain < kChains; ++chain) step(k + chain, sums[chain]);
   }
+  for (int chain = 0; k < depth; ++k, ++chain) step(k, sums[chain]);
   for (int v = 0; v < kVectors; ++v) {
+    __m512 value = sums[0][v];
+    if constexpr (kChains == 2) value = _mm512_add_ps(value, sums[1][v]);
+    if constexpr (kChains == 4) {
+      value = _mm512_add_ps(_mm512_add_ps(value, sums[1][v]), _mm512_add_ps(sums[2][v], sums[3][v]));
+    }
     const __mmask16 mask = v == kVectors - 1 ? last_mask : __mmask16(0xFFFF);
-    __m512 value = sums[v];
     if (accumulate) value = _mm512_add_ps(_mm512_maskz_loadu_ps(mask, y + 16 * v), value);
     _mm512_mask_storeu_ps(y + 16 * v, mask, value);
   }
@@ -288,32 +309,39 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
   }
   PackBuffers& buffers = ThreadPackBuffers();
   const Index depth_block = std::min(kDepthBlock, depth);
-  const Index col_block = std::min(kColBlock, n);
   const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * depth_block;
-  const Index rhs_size = RoundUp(col_block, kTileCols) * depth_block;
+  const Index rhs_size = kTileCols * depth_block;
   if (static_cast<Index>(buffers.lhs.size()) < lhs_size) buffers.lhs.resize(lhs_size);
   if (static_cast<Index>(buffers.rhs.size()) < rhs_size) buffers.rhs.resize(rhs_size);
   float* packed_lhs = buffers.lhs.data();
   float* packed_rhs = buffers.rhs.data();
+  // Full 12-column panels of B are read in place; a last, narrower one is
+  // packed with zero padding so that the kernel never reads past B.
+  const Index full_cols = n / kTileCols * kTileCols;
 
   // Every element of C sums its depth blocks in order, each block from zero:
   // the same order whatever the thread, so results repeat bit for bit.
-  for (Index col0 = 0; col0 < n; col0 += col_block) {
-    const Index cols = std::min(col_block, n - col0);
-    for (Index k0 = 0; k0 < depth; k0 += depth_block) {
-      const Index steps = std::min(depth_block, depth - k0);
-      PackRhs(b, k0, steps, col0, cols, packed_rhs);
-      const bool add = accumulate || k0 > 0;
-      for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
-        const Index rows = std::min(kRowBlock, m - row0);
-        PackLhs(a, row0, rows, k0, steps, packed_lhs);
-        for (Index jp = 0; jp < cols; jp += kTileCols) {
-          const Index tile_cols = std::min(kTileCols, cols - jp);
-          for (Index ip = 0; ip < rows; ip += kTileRows) {
-            const Index tile_rows = std::min(kTileRows, rows - ip);
-            float* tile = c + (row0 + ip) + (col0 + jp) * ldc;
-            TileFor(add, tile_rows)(steps, packed_lhs + ip * steps, packed_rhs + jp * steps, tile, ldc, tile_rows,
-                                    tile_cols);
+  for (Index k0 = 0; k0 < depth; k0 += depth_block) {
+    const Index steps = std::min(depth_block, depth - k0);
+    if (full_cols < n) PackRhs(b, k0, steps, full_cols, n - full_cols, packed_rhs);
+    const bool add = accumulate || k0 > 0;
+    for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
+      const Index rows = std::min(kRowBlock, m - row0);
+      PackLhs(a, row0, rows, k0, steps, packed_lhs);
+      for (Index jp = 0; jp < n; jp += kTileCols) {
+        const Index tile_cols = std::min(kTileCols, n - jp);
+        for (Index ip = 0; ip < rows; ip += kTileRows) {
+          const Index tile_rows = std::min(kTileRows, rows - ip);
+          const float* lhs = packed_lhs + ip * steps;
+          float* tile = c + (row0 + ip) + jp * ldc;
+          if (jp >= full_cols) {
+            TileFor<false>(add, tile_rows)(steps, lhs, packed_rhs, kTileCols, tile, ldc, tile_rows, tile_cols);
+          } else if (b.transposed) {
+            TileFor<false>(add, tile_rows)(steps, lhs, b.data + jp + k0 * b.outer_stride, b.outer_stride, tile, ldc,
+                                           tile_rows, tile_cols);
+          } else {
+            TileFor<true>(add, tile_rows)(steps, lhs, b.data + k0 + jp * b.outer_stride, b.outer_stride, tile, ldc,
+                                          tile_rows, tile_cols);
           }
         }
       }

@@ -51,7 +51,8 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eig
 
 // Below these sizes the blocked kernel's padding to 32 x 12 tiles costs more
 // than it saves (an output layer has 1-3 rows, an input layer a few columns).
-// A single plain column is the exception: it has its own matrix-vector path.
+// A single plain column is the exception, whatever its rows: it has its own
+// matrix-vector path.
 inline constexpr Eigen::Index kBlockedMinRows = 16;
 inline constexpr Eigen::Index kBlockedMinCols = 4;
 inline constexpr Eigen::Index kBlockedMinDepth = 4;
@@ -85,8 +86,8 @@ void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate) 
     const MatmulOperand rhs = detail::Operand(b, op_b == Op::kTransposed);
     // One plain column (a rollout's step) takes the kernel's matrix-vector path.
     const bool matrix_vector = rhs.op_cols() == 1 && !lhs.transposed && !rhs.transposed;
-    if (CurrentMatmulKernel() == MatmulKernel::kBlocked && lhs.op_rows() >= kBlockedMinRows &&
-        (rhs.op_cols() >= kBlockedMinCols || matrix_vector) && lhs.op_cols() >= kBlockedMinDepth) {
+    if (CurrentMatmulKernel() == MatmulKernel::kBlocked && lhs.op_cols() >= kBlockedMinDepth &&
+        (matrix_vector || (lhs.op_rows() >= kBlockedMinRows && rhs.op_cols() >= kBlockedMinCols))) {
       if (!accumulate) c.resize(lhs.op_rows(), rhs.op_cols());
       BlockedMatmul(lhs, rhs, c.data(), c.outerStride(), accumulate);
       return;
