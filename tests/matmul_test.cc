@@ -115,9 +115,9 @@ TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
 
 TEST(BlockedMatmul, MatrixVectorPathAtEveryChunking) {
   if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
-  // One plain column: rows in chunks of at most 16 vectors (256 rows), so 700
-  // rows are three chunks and 257 two, the last vector of each masked; depths
-  // that leave 1-3 steps after the alternating accumulators.
+  // One plain column: up to 256 rows in registers, the last vector masked,
+  // with depths that leave 1-3 steps after the alternating accumulators;
+  // above 256 rows (257, 700, 1000) the streaming pass with sums in memory.
   uint64_t seed = 100;
   // Below 8 vectors the depth steps alternate between 2 or 4 accumulators.
   for (Index m : {1, 3, 16, 17, 50, 64, 65, 127, 200, 256, 257, 700, 1000}) {

@@ -272,19 +272,48 @@ constexpr auto MatrixVectorTable(std::integer_sequence<int, kCounts...>) {
 constexpr Index kMatrixVectorMaxVectors = 16;
 constexpr auto kMatrixVectorKernels = MatrixVectorTable(std::make_integer_sequence<int, kMatrixVectorMaxVectors>());
 
-// y [m] (+)= A [m, depth] x, rows in chunks of at most 16 vectors, as even
-// as the vector count allows.
+// y [m] (+)= A [m, depth] x for more rows than registers hold: one pass
+// down the columns of A, which the prefetcher streams, with the sums in an L1
+// buffer instead of registers. Chunks of 16 vectors instead read A in short
+// runs at a stride, and a 700-wide actor's batch-1 step took 28.0 us that way
+// against 25.0 us streamed (median of 5 alternating runs), since its 2 MB of
+// weights come from L3 at every rollout step.
+void MatrixVectorStreaming(const float* a, Index lda, Index m, Index depth, const float* x, float* y,
+                           bool accumulate) {
+  thread_local std::vector<float, Eigen::aligned_allocator<float>> sums;
+  const Index vectors = (m + 15) / 16;
+  if (static_cast<Index>(sums.size()) < 16 * vectors) sums.resize(16 * vectors);
+  float* s = sums.data();
+  std::fill(s, s + 16 * vectors, 0.0f);
+  const __mmask16 last_mask = RowMask(m - 16 * (vectors - 1));
+  for (Index k = 0; k < depth; ++k) {
+    const float* column = a + k * lda;
+    const __m512 xk = _mm512_set1_ps(x[k]);
+    for (Index v = 0; v + 1 < vectors; ++v) {
+      _mm512_store_ps(s + 16 * v, _mm512_fmadd_ps(_mm512_loadu_ps(column + 16 * v), xk, _mm512_load_ps(s + 16 * v)));
+    }
+    const Index v = vectors - 1;
+    _mm512_store_ps(s + 16 * v,
+                    _mm512_fmadd_ps(_mm512_maskz_loadu_ps(last_mask, column + 16 * v), xk, _mm512_load_ps(s + 16 * v)));
+  }
+  for (Index v = 0; v < vectors; ++v) {
+    const __mmask16 mask = v == vectors - 1 ? last_mask : __mmask16(0xFFFF);
+    __m512 value = _mm512_load_ps(s + 16 * v);
+    if (accumulate) value = _mm512_add_ps(_mm512_maskz_loadu_ps(mask, y + 16 * v), value);
+    _mm512_mask_storeu_ps(y + 16 * v, mask, value);
+  }
+}
+
+// y [m] (+)= A [m, depth] x: in registers up to 16 vectors (256 rows),
+// streamed above.
 void MatrixVector(const float* a, Index lda, Index m, Index depth, const float* x, float* y, bool accumulate) {
   const Index vectors = (m + 15) / 16;
-  const Index chunks = (vectors + kMatrixVectorMaxVectors - 1) / kMatrixVectorMaxVectors;
-  Index row = 0;
-  for (Index chunk = 0; chunk < chunks; ++chunk) {
-    const Index chunk_vectors = vectors * (chunk + 1) / chunks - vectors * chunk / chunks;
-    const Index rows = std::min(16 * chunk_vectors, m - row);
-    const __mmask16 last_mask = RowMask(rows - 16 * (chunk_vectors - 1));
-    kMatrixVectorKernels[chunk_vectors - 1](a + row, lda, depth, x, y + row, last_mask, accumulate);
-    row += rows;
+  if (vectors > kMatrixVectorMaxVectors) {
+    MatrixVectorStreaming(a, lda, m, depth, x, y, accumulate);
+    return;
   }
+  const __mmask16 last_mask = RowMask(m - 16 * (vectors - 1));
+  kMatrixVectorKernels[vectors - 1](a, lda, depth, x, y, last_mask, accumulate);
 }
 
 }  // namespace
