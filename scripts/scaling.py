@@ -50,7 +50,8 @@ def main():
         print(f"agents {n}: {r}", file=sys.stderr)
     by_width = []
     for w in [64, 128, 256, 512, 768, 1024]:
-        r = bench(args.imbue, "configs/paper-single.toml", [f"algo.hidden_width={w}"], args.iterations, 3)
+        r = bench(args.imbue, "configs/paper-single.toml", [f"algo.hidden_width={w}", "train.batch_threads=1"],
+                  args.iterations, 3)
         by_width.append((w, r))
         print(f"width {w}: {r}", file=sys.stderr)
 

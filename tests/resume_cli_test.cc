@@ -67,7 +67,9 @@ class ResumeCli : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     scratch_ = new TempDir();
-    const RunConfig config = SmallPreset("paper-single.toml");
+    // One batch thread, so that a copy without the batch_threads line is the
+    // same run (its default is 1).
+    const RunConfig config = SmallPreset("paper-single.toml", {{"train.batch_threads", "1"}});
     const std::string run = Base().string();
     volatile std::sig_atomic_t stop = SIGTERM;
     TrainOptions options;
@@ -251,39 +253,73 @@ TEST_F(ResumeCli, ResumeCompletesAndThenReportsAlreadyComplete) {
   EXPECT_EQ(Snapshot(run), before);
 }
 
+// The deterministic sections of a run directory's checkpoint, by tag.
+std::map<std::string, uint64_t> DeterministicDigests(const fs::path& run) {
+  std::map<std::string, uint64_t> digests;
+  for (const CheckpointSection& s : LoadOrFail((run / "checkpoint.bin").string()).sections) {
+    if (s.tag != "RLOG" && s.tag != "CONF") digests[s.tag] = s.digest;
+  }
+  return digests;
+}
+
+// Rewrites one line of both config.toml and the checkpoint's CONF, as a run
+// written by a binary that printed its config differently would hold it.
+void RewriteConfigLine(const fs::path& run, const std::string& line, const std::string& replacement) {
+  WriteAll((run / "config.toml").string(), Replace(ReadAll((run / "config.toml").string()), line, replacement));
+  Checkpoint checkpoint = LoadOrFail((run / "checkpoint.bin").string());
+  checkpoint.config_toml = Replace(checkpoint.config_toml, line, replacement);
+  std::string error;
+  ASSERT_TRUE(SaveCheckpoint((run / "checkpoint.bin").string(), checkpoint, &error)) << error;
+}
+
 TEST_F(ResumeCli, ACheckpointFromBeforeAKeyExistedResumesWithThatKeysDefault) {
-  // A run written before train.matmul existed: neither its config.toml nor
-  // its checkpoint's CONF names the key, and the run used its default.
+  // A run written before train.batch_threads existed: neither its config.toml
+  // nor its checkpoint's CONF names the key, and the run used its default, 1.
   TempDir dir;
   const fs::path run = Copy(dir, "run");
-  const std::string key_line = "matmul = \"auto\"\n";
-  WriteAll((run / "config.toml").string(), Replace(ReadAll((run / "config.toml").string()), key_line, ""));
-  Checkpoint old = LoadOrFail((run / "checkpoint.bin").string());
-  old.config_toml = Replace(old.config_toml, key_line, "");
-  std::string error;
-  ASSERT_TRUE(SaveCheckpoint((run / "checkpoint.bin").string(), old, &error)) << error;
+  const std::string key_line = "batch_threads = 1\n";
+  RewriteConfigLine(run, key_line, "");
   const fs::path current = Copy(dir, "current");
-
-  const CliResult resumed = RunCli({"train", "--resume", run.string(), "-q"}, dir);
-  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
-  const CliResult reference = RunCli({"train", "--resume", current.string(), "-q"}, dir);
-  ASSERT_EQ(reference.exit_code, 0) << reference.err;
-  std::map<std::string, uint64_t> resumed_digests, reference_digests;
-  for (const CheckpointSection& s : LoadOrFail((run / "checkpoint.bin").string()).sections) {
-    if (s.tag != "RLOG" && s.tag != "CONF") resumed_digests[s.tag] = s.digest;
-  }
-  for (const CheckpointSection& s : LoadOrFail((current / "checkpoint.bin").string()).sections) {
-    if (s.tag != "RLOG" && s.tag != "CONF") reference_digests[s.tag] = s.digest;
-  }
-  EXPECT_EQ(resumed_digests.size(), 6u);
-  EXPECT_EQ(resumed_digests, reference_digests);
+  ASSERT_EQ(RunCli({"train", "--resume", run.string(), "-q"}, dir).exit_code, 0);
+  ASSERT_EQ(RunCli({"train", "--resume", current.string(), "-q"}, dir).exit_code, 0);
+  EXPECT_EQ(DeterministicDigests(run).size(), 6u);
+  EXPECT_EQ(DeterministicDigests(run), DeterministicDigests(current));
   // Still refused: a key that is present and differs.
   const fs::path edited = Copy(dir, "edited");
   WriteAll((edited / "config.toml").string(),
-           Replace(ReadAll((edited / "config.toml").string()), key_line, "matmul = \"eigen\"\n"));
+           Replace(ReadAll((edited / "config.toml").string()), key_line, "batch_threads = 2\n"));
   const CliResult refused = RunCli({"train", "--resume", edited.string(), "-q"}, dir);
   EXPECT_EQ(refused.exit_code, 2);
-  EXPECT_NE(refused.err.find("matmul = \"eigen\""), std::string::npos) << refused.err;
+  EXPECT_NE(refused.err.find("batch_threads = 2"), std::string::npos) << refused.err;
+}
+
+TEST_F(ResumeCli, ARunFromBeforeTrainMatmulResumesOnEigensProductsAsItRan) {
+  // Every binary before train.matmul ran Eigen's products: a run whose config
+  // does not name the key goes on with them, not with today's "auto".
+  TempDir dir;
+  const fs::path old_run = Copy(dir, "old");
+  RewriteConfigLine(old_run, "matmul = \"auto\"\n", "");
+  const fs::path eigen_run = Copy(dir, "eigen");
+  RewriteConfigLine(eigen_run, "matmul = \"auto\"\n", "matmul = \"eigen\"\n");
+  const fs::path auto_run = Copy(dir, "auto");
+  for (const fs::path& run : {old_run, eigen_run, auto_run}) {
+    const CliResult resumed = RunCli({"train", "--resume", run.string(), "-q"}, dir);
+    ASSERT_EQ(resumed.exit_code, 0) << run << ": " << resumed.err;
+  }
+  EXPECT_EQ(DeterministicDigests(old_run), DeterministicDigests(eigen_run));
+  if (nn::BlockedMatmulAvailable()) {
+    // "auto" is the blocked kernel here, which rounds differently: the
+    // comparison above could tell the two apart.
+    EXPECT_NE(DeterministicDigests(auto_run), DeterministicDigests(eigen_run));
+  }
+  // An old run whose config.toml now asks for another kernel is refused.
+  const fs::path edited = Copy(dir, "edited");
+  RewriteConfigLine(edited, "matmul = \"auto\"\n", "");
+  const std::string config = (edited / "config.toml").string();
+  WriteAll(config, Replace(ReadAll(config), "[train]\n", "[train]\nmatmul = \"auto\"\n"));
+  const CliResult refused = RunCli({"train", "--resume", edited.string(), "-q"}, dir);
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("matmul"), std::string::npos) << refused.err;
 }
 
 TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {

@@ -489,6 +489,15 @@ ConfigResult ParseRunConfig(const std::string& toml_text, const std::string& sou
   return result;
 }
 
+bool ConfigNamesKey(const std::string& toml_text, const std::string& dotted_key) {
+  try {
+    const toml::table root = toml::parse(toml_text);
+    return root.at_path(dotted_key).node() != nullptr;
+  } catch (const toml::parse_error&) {
+    return false;
+  }
+}
+
 ConfigResult LoadRunConfig(const std::string& path, const std::vector<ConfigOverride>& overrides) {
   std::ifstream file(path, std::ios::binary);
   if (!file) return {std::nullopt, fmt::format("{}: cannot open config file", path)};

@@ -259,6 +259,18 @@ bool TrainToDirectory(const RunConfig& config, const std::string& run_dir, const
   return TrainLoop(config, dir, trainer, log, options, error, outcome);
 }
 
+namespace {
+
+// Every binary before train.matmul existed ran Eigen's products, so a run
+// config that does not name the key resumes with "eigen", which is what it
+// ran with, not with today's default "auto".
+std::vector<ConfigOverride> DefaultsOfEarlierBinaries(const std::string& toml_text) {
+  if (ConfigNamesKey(toml_text, "train.matmul")) return {};
+  return {{"train.matmul", "\"eigen\""}};
+}
+
+}  // namespace
+
 bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options, std::string* error,
                         TrainOutcome* outcome) {
   const fs::path dir(run_dir);
@@ -268,7 +280,9 @@ bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options,
                          run_dir);
     return false;
   }
-  ConfigResult loaded = LoadRunConfig(config_path);
+  std::string config_text;
+  if (!ReadFile(config_path, &config_text, error)) return false;
+  ConfigResult loaded = ParseRunConfig(config_text, config_path, DefaultsOfEarlierBinaries(config_text));
   if (!loaded.config) {
     *error = loaded.error;
     return false;
@@ -285,8 +299,10 @@ bool ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options,
   Checkpoint checkpoint;
   if (!LoadCheckpoint(checkpoint_path, &checkpoint, error)) return false;
   // Both sides as this binary prints them: a checkpoint written before a key
-  // existed holds that key's default, which is what the run used.
-  const ConfigResult trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)");
+  // existed holds that key's default, which is what the run used, or for
+  // train.matmul the earlier binaries' Eigen products.
+  const ConfigResult trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)",
+                                              DefaultsOfEarlierBinaries(checkpoint.config_toml));
   if (!trained.config) {
     *error = trained.error;
     return false;

@@ -50,6 +50,10 @@ struct RunConfig {
   TrainConfig train;
 };
 
+// Whether TOML text gives a value for a dotted key ("train.matmul"); false
+// for text that does not parse.
+bool ConfigNamesKey(const std::string& toml_text, const std::string& dotted_key);
+
 // The kernel a run with this config uses.
 nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train);
 
