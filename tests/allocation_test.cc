@@ -86,18 +86,30 @@ TEST(Allocation, CounterSeesAllocations) {
 }
 
 // Each preset's shapes and every regularizer kind, with tests of the testing
-// return inside the counted iterations (test_interval 1).
+// return inside the counted iterations (test_interval 1), on each matrix
+// kernel the build has ("auto" is the blocked one where it is built).
 TEST(Allocation, NoHeapAllocationInsideAnIteration) {
-  for (const std::string regularizer : {"batch_mean_l2", "per_state_l2", "per_state_kl"}) {
-    for (const std::string preset : {"paper-single", "paper-dual"}) {
-      Trainer trainer(Preset(preset, {{"algo.regularizer", regularizer},
-                                      {"algo.hidden_width", "64"},
-                                      {"train.test_interval", "1"}}));
-      // Warm-up: the first iterations size every buffer and fill the replay.
-      AllocationsDuring(trainer, 12);
-      EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << preset << ", " << regularizer;
+  for (const std::string matmul : {"auto", "eigen"}) {
+    for (const std::string regularizer : {"batch_mean_l2", "per_state_l2", "per_state_kl"}) {
+      for (const std::string preset : {"paper-single", "paper-dual"}) {
+        Trainer trainer(Preset(preset, {{"algo.regularizer", regularizer},
+                                        {"algo.hidden_width", "64"},
+                                        {"train.test_interval", "1"},
+                                        {"train.matmul", "\"" + matmul + "\""}}));
+        // Warm-up: the first iterations size every buffer and fill the replay.
+        AllocationsDuring(trainer, 12);
+        EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << preset << ", " << regularizer << ", " << matmul;
+      }
     }
   }
+}
+
+// The preset's own width: 700 rows take the blocked kernel's streaming
+// matrix-vector path in the rollout, which keeps its sums in a buffer.
+TEST(Allocation, NoHeapAllocationAtTheDualPresetsWidth) {
+  Trainer trainer(Preset("paper-dual", {{"train.steps_per_iteration", "64"}, {"algo.batch_size", "64"}}));
+  AllocationsDuring(trainer, 6);
+  EXPECT_EQ(AllocationsDuring(trainer, 4), 0);
 }
 
 TEST(Allocation, NoHeapAllocationWithTheBatchSplit) {
