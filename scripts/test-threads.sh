@@ -3,13 +3,15 @@
 # that uses more than one thread: the thread team itself, agents side by side,
 # the batch split, and resuming runs that use them. Any data race fails the run.
 # OpenMP is left out of this build: libgomp is not instrumented, so TSan would
-# report its internals; imbue's own threads are the thread team.
+# report its internals; imbue's own threads are the thread team. IMBUE_NATIVE
+# is on, as in the other builds, so that the blocked matrix kernel and its
+# per-thread buffers run under it where the CPU has AVX-512.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
-cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_OPENMP=OFF \
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_OPENMP=OFF -DIMBUE_NATIVE=ON \
   -DCMAKE_CXX_FLAGS="-fsanitize=thread" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" > /dev/null
 cmake --build build-tsan -j "$(nproc)" --target imbue_tests
 export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
 build-tsan/tests/imbue_tests \
-  --gtest_filter='ThreadTeam.*:Maddpg.*:Determinism.AgentThreads*:Determinism.BatchThreads*:*ResumeInProcess.*Thread*'
+  --gtest_filter='ThreadTeam.*:Maddpg.*:Determinism.AgentThreads*:Determinism.BatchThreads*:*ResumeInProcess.*Thread*:BlockedMatmul.RepeatsBitForBitOnAnyThread'
