@@ -88,3 +88,5 @@ add_subdirectory(install)
 # rewards and observations, its [env] table, its state, exact trajectory replay.
 # Long: short training runs of the two presets.
 imbue_test_program(imbue_spread_tests "SpreadLearning.*" spread_test.cc spread_learning_test.cc)
+# The bit-for-bit checks of spread's arithmetic recompute it here: unfused, as the environment is.
+set_source_files_properties(spread_test.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

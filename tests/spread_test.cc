@@ -5,6 +5,7 @@
 #include "imbue/env/spread/spread.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -17,6 +18,7 @@
 
 #include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
+#include "imbue/core/rng.h"
 #include "imbue/env/spread/spread_config.h"
 #include "imbue/train/trainer.h"
 
@@ -478,4 +480,68 @@ TEST(Spread, TrajectoriesReplayExactlyThroughStep) {
 }
 
 }  // namespace
+// The step's shortcuts (pairs beyond contact reach skipped, collisions and
+// nearest agents decided on squared distances) must give the bits the plain
+// formulas give: here against the formulas written out in full, on random
+// states and on separations placed at the shortcuts' thresholds.
+TEST(Spread, ShortcutsGiveTheBitsOfThePlainFormulas) {
+  auto bits = [](double v) { return std::bit_cast<uint64_t>(v); };
+  auto plain_force = [](const Vec2& a, const Vec2& b) {
+    const double dist = SpreadDistance(a, b);
+    if (dist == 0.0) return Vec2{};
+    const double p = SpreadPenetration(dist, 2 * spread::kAgentSize, spread::kContactMargin);
+    return Vec2{spread::kContactForce * (a.x - b.x) / dist * p, spread::kContactForce * (a.y - b.y) / dist * p};
+  };
+  Rng rng(7);
+  // Separations at the collision threshold (0.3), the contact reach
+  // (0.3 + 0.75) and where exp underflows, with a few ulps either side.
+  std::vector<double> separations;
+  for (double edge : {0.3, 1.05, 0.3 + 0.7451, 0.3 + 0.7440}) {
+    double d = edge;
+    for (int k = 0; k < 8; ++k) d = std::nextafter(d, 0.0);
+    for (int k = 0; k < 17; ++k, d = std::nextafter(d, 2.0)) separations.push_back(d);
+  }
+  int64_t touching_pairs = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    const int n = 2 + trial % 5;
+    std::vector<Vec2> agents(n), landmarks(n);
+    for (Vec2& p : agents) p = {rng.Uniform() * 2 - 1, rng.Uniform() * 2 - 1};
+    for (Vec2& p : landmarks) p = {rng.Uniform() * 2 - 1, rng.Uniform() * 2 - 1};
+    if (trial < static_cast<int>(separations.size()) * 4) {
+      // Agent 1 placed at an exact separation from agent 0, along a random direction.
+      const double angle = rng.Uniform() * 6.283185307179586;
+      const double d = separations[trial % separations.size()];
+      agents[1] = {agents[0].x + d * std::cos(angle), agents[0].y + d * std::sin(angle)};
+    }
+    for (int a = 0; a < n; ++a) {
+      for (int b = 0; b < n; ++b) {
+        const Vec2 fast = SpreadContactForce(agents[a], agents[b]);
+        const Vec2 plain = plain_force(agents[a], agents[b]);
+        ASSERT_EQ(bits(fast.x + 0.0), bits(plain.x + 0.0)) << "trial " << trial << " pair " << a << "," << b;
+        ASSERT_EQ(bits(fast.y + 0.0), bits(plain.y + 0.0)) << "trial " << trial << " pair " << a << "," << b;
+        if (a != b && plain.x != 0.0) ++touching_pairs;
+      }
+    }
+    for (double ratio : {0.5, 0.3}) {
+      std::vector<double> rewards = SpreadRewards(agents, landmarks, ratio);
+      double global = 0;
+      for (const Vec2& l : landmarks) {
+        double nearest = SpreadDistance(agents[0], l);
+        for (int j = 1; j < n; ++j) nearest = std::min(nearest, SpreadDistance(agents[j], l));
+        global -= nearest;
+      }
+      for (int i = 0; i < n; ++i) {
+        double collisions = 0;
+        for (int j = 0; j < n; ++j) {
+          if (j != i && SpreadIsCollision(agents[j], agents[i])) collisions += 1;
+        }
+        const double expected = global * (1 - ratio) + (0.0 - collisions) * ratio;
+        ASSERT_EQ(bits(rewards[i]), bits(expected)) << "trial " << trial << " agent " << i;
+      }
+    }
+  }
+  // The random states exercise both sides of the reach.
+  EXPECT_GT(touching_pairs, 10000);
+}
+
 }  // namespace imbue

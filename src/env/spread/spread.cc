@@ -60,9 +60,43 @@ double SpreadPenetration(double dist, double dist_min, double k) {
   return softplus * k;
 }
 
+namespace {
+
+// Beyond this separation the softplus argument -(dist - 0.3) / 1e-3 is below
+// -750, where exp() is exactly 0 in double precision (it underflows below
+// about -745.13), so the penetration and the force are exactly zero. Skipping
+// such pairs changes no bit of the result (adding a zero leaves every force,
+// which is never -0, as it was) and spares the exp, log1p, sqrt and
+// divisions of the pairs that are not touching: most of them.
+constexpr double kContactReach = 2 * spread::kAgentSize + 750 * spread::kContactMargin;
+constexpr double kContactReachSquared = kContactReach * kContactReach;
+
+// Squared distances decide a collision without a square root except within
+// a thin band around the threshold, where the exact test runs: sqrt is
+// monotone, so outside the band both tests agree.
+constexpr double kCollisionDistance = spread::kAgentSize + spread::kAgentSize;
+constexpr double kCollisionSurelyBelow = 0.999 * kCollisionDistance * kCollisionDistance * 0.999;
+constexpr double kCollisionSurelyAbove = 1.001 * kCollisionDistance * kCollisionDistance * 1.001;
+
+double SquaredDistance(const Vec2& a, const Vec2& b) {
+  const double dx = a.x - b.x;
+  const double dy = a.y - b.y;
+  return dx * dx + dy * dy;
+}
+
+bool IsCollisionSquared(double squared_distance) {
+  if (squared_distance < kCollisionSurelyBelow) return true;
+  if (squared_distance > kCollisionSurelyAbove) return false;
+  return std::sqrt(squared_distance) < kCollisionDistance;
+}
+
+}  // namespace
+
 Vec2 SpreadContactForce(const Vec2& a, const Vec2& b) {
   const Vec2 delta{a.x - b.x, a.y - b.y};
-  const double dist = std::sqrt(delta.x * delta.x + delta.y * delta.y);
+  const double squared = delta.x * delta.x + delta.y * delta.y;
+  if (squared > kContactReachSquared) return {};
+  const double dist = std::sqrt(squared);
   // Coincident agents: no direction to push along. PettingZoo computes 0/0
   // here and its state turns NaN; imbue applies no contact force.
   if (dist == 0.0) return {};
@@ -117,9 +151,12 @@ int SpreadCollisions(std::span<const Vec2> positions, int agent) {
 double SpreadGlobalReward(std::span<const Vec2> positions, std::span<const Vec2> landmarks) {
   double reward = 0;
   for (const Vec2& landmark : landmarks) {
-    double nearest = SpreadDistance(positions[0], landmark);
-    for (size_t j = 1; j < positions.size(); ++j) nearest = std::min(nearest, SpreadDistance(positions[j], landmark));
-    reward -= nearest;
+    // The nearest agent by squared distance, then one square root: sqrt is
+    // monotone and correctly rounded, so this is the minimum of the
+    // distances bit for bit.
+    double nearest = SquaredDistance(positions[0], landmark);
+    for (size_t j = 1; j < positions.size(); ++j) nearest = std::min(nearest, SquaredDistance(positions[j], landmark));
+    reward -= std::sqrt(nearest);
   }
   return reward;
 }
@@ -134,9 +171,20 @@ std::vector<double> SpreadRewards(std::span<const Vec2> positions, std::span<con
 void SpreadRewards(std::span<const Vec2> positions, std::span<const Vec2> landmarks, double local_ratio,
                    std::span<double> out) {
   const double global = SpreadGlobalReward(positions, landmarks);
-  for (size_t i = 0; i < positions.size(); ++i) {
+  const size_t n = positions.size();
+  // Collisions counted once per pair (distance is symmetric), into out.
+  std::fill(out.begin(), out.end(), 0.0);
+  for (size_t a = 0; a < n; ++a) {
+    for (size_t b = a + 1; b < n; ++b) {
+      if (IsCollisionSquared(SquaredDistance(positions[a], positions[b]))) {
+        out[a] += 1.0;
+        out[b] += 1.0;
+      }
+    }
+  }
+  for (size_t i = 0; i < n; ++i) {
     // PettingZoo subtracts 1.0 per colliding other agent from 0: an exact integer (+0 for none).
-    const double local = 0.0 - static_cast<double>(SpreadCollisions(positions, static_cast<int>(i)));
+    const double local = 0.0 - out[i];
     out[i] = global * (1 - local_ratio) + local * local_ratio;
   }
 }
@@ -193,7 +241,7 @@ void SpreadEnv::Step(std::span<const int> actions) {
                                             config_.num_agents, actions.size()));
   }
   for (size_t i = 0; i < actions.size(); ++i) {
-    if (actions[i] < 0 || actions[i] >= spread::kNumMoves) {
+    if (static_cast<unsigned>(actions[i]) >= static_cast<unsigned>(spread::kNumMoves)) [[unlikely]] {
       throw std::out_of_range(fmt::format("spread: agent {}'s action {} is not in 0..{}", i, actions[i],
                                           spread::kNumMoves - 1));
     }
@@ -228,8 +276,8 @@ void SpreadEnv::WriteObservations() {
       *out++ = static_cast<float>(positions_[j].x - self.x);
       *out++ = static_cast<float>(positions_[j].y - self.y);
     }
-    // The other agents' communication: silent agents' state c is all zeros.
-    for (int j = 0; j < (n - 1) * spread::kCommDim; ++j) *out++ = 0.0f;
+    // The other agents' communication (silent agents' state c, all zeros)
+    // fills the rest: zero since construction, and nothing else writes here.
   }
 }
 
