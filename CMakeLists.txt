@@ -7,6 +7,7 @@ option(IMBUE_OPENMP "Use OpenMP threads (Eigen's products, agents side by side)"
 option(IMBUE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(IMBUE_NATIVE "Tune for this CPU (-march=native); the binary may not run elsewhere" OFF)
 option(IMBUE_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
+option(IMBUE_PYTHON "Build the Python package (pybind11; scripts/build.sh turns it on)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -35,6 +36,7 @@ add_library(imbue
   src/nn/matmul.cc
   src/env/env.cc
   src/env/registry.cc
+  src/env/vector_env.cc
   src/env/grid/grid_navigation.cc
   src/env/grid/grid_config.cc
   src/env/grid/grid_analysis.cc
@@ -99,6 +101,9 @@ target_link_libraries(imbue_cli PRIVATE imbue CLI11::CLI11)
 target_compile_definitions(imbue_cli PRIVATE IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 include(cmake/install.cmake)
+if(IMBUE_PYTHON)
+  include(python/bindings.cmake)
+endif()
 
 if(IMBUE_BUILD_TESTS)
   enable_testing()

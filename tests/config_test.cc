@@ -173,6 +173,36 @@ void ExpectEqualConfigs(const RunConfig& a, const RunConfig& b) {
   EXPECT_EQ(a.train.matmul, b.train.matmul);
 }
 
+// A checkpoint holds at most 4096 networks, four per agent: a config with
+// more agents than that would train and then write a checkpoint this binary
+// refuses, so the config reader refuses it first.
+TEST(Config, AgentCountIsBoundedByWhatACheckpointHolds) {
+  auto config_with = [](int agents) {
+    std::string text = "[env]\nkind = \"grid\"\n";
+    for (int i = 0; i < agents; ++i) text += "[[agents]]\nprior = [0.2, 0.4, 0.4]\n";
+    return text;
+  };
+  const StatusOr<RunConfig> largest = ParseRunConfig(config_with(kMaxConfigAgents), "largest.toml");
+  ASSERT_TRUE(largest.ok()) << largest.message();
+  EXPECT_EQ(largest->num_agents(), kMaxConfigAgents);
+  const StatusOr<RunConfig> beyond = ParseRunConfig(config_with(kMaxConfigAgents + 1), "beyond.toml");
+  ASSERT_FALSE(beyond.ok());
+  EXPECT_NE(beyond.message().find("'agents'"), std::string::npos) << beyond.message();
+  EXPECT_NE(beyond.message().find("at most 1024"), std::string::npos) << beyond.message();
+}
+
+// An [env] table on its own, as imbue.make_env reads it.
+TEST(Config, ParsesAnEnvTableOnItsOwn) {
+  const auto spread = ParseEnvTable("kind = \"spread\"\nlocal_ratio = 0.25\n", "settings", 4);
+  ASSERT_TRUE(spread.ok()) << spread.message();
+  EXPECT_EQ((*spread)->spec().num_agents, 4);
+  EXPECT_EQ((*spread)->spec().observation_sizes[0], 24);
+  const auto misspelt = ParseEnvTable("kind = \"spread\"\nlocal_ration = 0.25\n", "settings", 3);
+  ASSERT_FALSE(misspelt.ok());
+  EXPECT_NE(misspelt.message().find("env.local_ration"), std::string::npos) << misspelt.message();
+  EXPECT_FALSE(ParseEnvTable("kind = \"grid\"\n", "settings", 0).ok());
+}
+
 TEST(Config, ParsesEveryKey) {
   const RunConfig c = ParseOk(kFullConfig);
   EXPECT_EQ(c.name, "roundtrip");

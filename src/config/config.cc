@@ -23,6 +23,11 @@ void ReadAgents(const toml::node& node, RunConfig& config) {
     throw ConfigError(fmt::format("'agents'{}: expected an array of tables [[agents]]", Where(node)));
   }
   const toml::array& array = *node.as_array();
+  if (array.size() > static_cast<size_t>(kMaxConfigAgents)) {
+    throw ConfigError(fmt::format("'agents'{}: {} [[agents]] tables, at most {} (a checkpoint holds four networks per "
+                                  "agent, at most 4096)",
+                                  Where(node), array.size(), kMaxConfigAgents));
+  }
   config.agents.clear();
   config.agent_sets_lambda.clear();
   for (size_t i = 0; i < array.size(); ++i) {
@@ -343,6 +348,23 @@ StatusOr<RunConfig> ParseRunConfig(const std::string& toml_text, const std::stri
     toml::table root = toml::parse(toml_text, source);
     for (const ConfigOverride& override : overrides) ApplyOverride(root, override);
     return ReadRunConfig(root);
+  } catch (const toml::parse_error& error) {
+    return Status::Error(fmt::format("{}: line {}, column {}: {}", source, error.source().begin.line,
+                                     error.source().begin.column, error.description()));
+  } catch (const ConfigError& error) {
+    return Status::Error(fmt::format("{}: {}", source, error.what()));
+  }
+}
+
+StatusOr<std::shared_ptr<const EnvDefinition>> ParseEnvTable(const std::string& toml_text, const std::string& source,
+                                                             int num_agents) {
+  if (num_agents < 1 || num_agents > kMaxConfigAgents) {
+    return Status::Error(fmt::format("{}: {} agents: an environment takes 1 to {}", source, num_agents,
+                                     kMaxConfigAgents));
+  }
+  try {
+    const toml::table root = toml::parse(toml_text, source);
+    return ReadEnv(&root, num_agents);
   } catch (const toml::parse_error& error) {
     return Status::Error(fmt::format("{}: line {}, column {}: {}", source, error.source().begin.line,
                                      error.source().begin.column, error.description()));

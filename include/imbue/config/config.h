@@ -40,6 +40,11 @@ struct TrainConfig {
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
 };
 
+// The most [[agents]] a config may have: a checkpoint holds at most 4096
+// networks (io/checkpoint.cc), four per agent, and a config must never train
+// a run whose checkpoint this binary would then refuse.
+inline constexpr int kMaxConfigAgents = 1024;
+
 struct RunConfig {
   std::string name = "run";
   uint64_t seed = 1;
@@ -82,6 +87,12 @@ StatusOr<RunConfig> LoadRunConfig(const std::string& path, const std::vector<Con
 // The same from TOML text; source names it in messages.
 StatusOr<RunConfig> ParseRunConfig(const std::string& toml_text, const std::string& source,
                                    const std::vector<ConfigOverride>& overrides = {});
+
+// An [env] table on its own (its keys, `kind` among them, at the top level of
+// toml_text) for num_agents agents, checked as a config's [env] is; messages
+// name "env.KEY". What imbue.make_env builds environments from.
+StatusOr<std::shared_ptr<const EnvDefinition>> ParseEnvTable(const std::string& toml_text, const std::string& source,
+                                                             int num_agents);
 
 // The resolved config as TOML that LoadRunConfig reads back to an equal config.
 std::string RunConfigToToml(const RunConfig& config);

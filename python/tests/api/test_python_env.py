@@ -1,0 +1,99 @@
+"""Training imbue's learner on a user's own Python environment."""
+
+import numpy as np
+import pytest
+
+import imbue
+from numpy_grid import NumpyGridEnv
+
+
+@pytest.mark.long
+def test_the_numpy_grid_characterizes_like_the_cpp_grid(tmp_path, config_path):
+    # The same learner and budget on the C++ grid and on its numpy re-write:
+    # both keep the prior "never turn left, straight 60%, right 40%".
+    config = config_path("paper-single.toml")
+    budget = {"train.iterations": 1000}
+    cpp = imbue.train(config, overrides=budget, out=tmp_path / "cpp", progress=False)
+    numpy_env = NumpyGridEnv.from_config(config)
+    py = imbue.train(config, env=numpy_env, agents=[{"prior": [0.0, 0.6, 0.4]}], overrides=budget,
+                     out=tmp_path / "py", progress=False)
+    assert py.env_kind == "python" and py.action_names == ["left", "straight", "right"]
+    cpp_report = imbue.evaluate(cpp, episodes=300)
+    py_report = imbue.evaluate(py, episodes=300, env=numpy_env)
+    for report in (cpp_report, py_report):
+        agent = report["agents"][0]
+        assert agent["forbidden_actions"] == 0
+        frequencies = np.array(agent["action_frequencies"])
+        assert np.abs(frequencies - [0.0, 0.6, 0.4]).sum() / 2 < 0.1
+    # Comparable returns: both near the constrained optimum, far from a random policy's.
+    random = imbue.evaluate(config, episodes=300, policy="random")
+    assert py_report["mean_return"] > random["mean_return"] + 20
+    assert abs(py_report["mean_return"] - cpp_report["mean_return"]) < 5
+    # The user's own object was copied, not stepped.
+    assert numpy_env.agents == []
+
+
+def test_a_python_env_trains_deterministically_and_resumes(tmp_path, config_path):
+    config = config_path("paper-dual.toml")
+    settings = {"train.iterations": 12, "train.test_interval": 4, "train.checkpoint_interval": 4,
+                "algo.hidden_width": 32}
+    agents = [{"prior": [0.0, 0.6, 0.4]}, {"prior": [0.4, 0.6, 0.0], "lambda": 1.0}]
+    make = lambda: NumpyGridEnv.from_config(config, seed=3)  # noqa: E731 - a factory, as users write one
+    a = imbue.train(config, env=make, agents=agents, overrides=settings, out=tmp_path / "a", progress=False)
+    b = imbue.train(config, env=make, agents=agents, overrides=settings, out=tmp_path / "b", progress=False)
+    x = np.random.default_rng(0).normal(size=(16, 8)).astype(np.float32)
+    for i in range(2):
+        np.testing.assert_array_equal(a.policies[i].probabilities(x), b.policies[i].probabilities(x))
+    assert a.priors == [[0.0, 0.6, 0.4], [0.4, 0.6, 0.0]]
+
+    stopped = imbue.train(config, env=make, agents=agents, overrides=settings, out=tmp_path / "c",
+                          progress=lambda p: p["iteration"] < 6)
+    assert stopped.outcome["iteration"] == 6
+    with pytest.raises(RuntimeError, match="pass it"):
+        imbue.resume(tmp_path / "c", progress=False)  # without the environment
+    resumed = imbue.resume(tmp_path / "c", progress=False, env=make)
+    assert resumed.outcome["iteration"] == 12
+    # A loaded run has its policies without the environment, but evaluating needs it.
+    loaded = imbue.load(tmp_path / "a")
+    assert loaded.policies[1].act(x).shape == (16,)
+    with pytest.raises(RuntimeError, match="pass it"):
+        imbue.evaluate(tmp_path / "a", episodes=3)
+    assert imbue.evaluate(tmp_path / "a", episodes=3, env=make)["episodes"] == 3
+
+
+class Broken(NumpyGridEnv):
+    """Raises from step after a few steps."""
+
+    def step(self, actions):
+        if self.step_count >= 3:
+            raise KeyError("the user's own bug")
+        return super().step(actions)
+
+
+class Continuous(NumpyGridEnv):
+    def action_space(self, agent):
+        return imbue.spaces.Box(-1, 1, (2,))
+
+
+class WrongSize(NumpyGridEnv):
+    def reset(self, seed=None, options=None):
+        observations, infos = super().reset(seed=seed, options=options)
+        return {a: o[:3] for a, o in observations.items()}, infos
+
+
+def test_bad_environments_raise_python_exceptions_naming_the_problem(tmp_path, config_path):
+    config = config_path("paper-single.toml")
+    prior = [{"prior": [0.0, 0.6, 0.4]}]
+    with pytest.raises(KeyError, match="the user's own bug"):
+        imbue.train(config, env=Broken.from_config(config), agents=prior, out=tmp_path / "a", progress=False)
+    with pytest.raises(ValueError, match="needs discrete actions"):
+        imbue.train(config, env=Continuous.from_config(config), agents=prior, out=tmp_path / "b", progress=False)
+    with pytest.raises(ValueError, match="has 3 values, its observation space 8"):
+        imbue.train(config, env=WrongSize.from_config(config), agents=prior, out=tmp_path / "c", progress=False)
+    with pytest.raises(ValueError, match="2 given for an environment with 1 agents"):
+        imbue.train(config, env=NumpyGridEnv.from_config(config), agents=prior * 2, out=tmp_path / "d")
+    with pytest.raises(imbue.Error, match=r"agents\[0\]\.prior"):
+        imbue.train(config, env=NumpyGridEnv.from_config(config), agents=[{"prior": [0.5, 0.5]}],
+                    out=tmp_path / "e", progress=False)
+    with pytest.raises(TypeError, match="parallel environment"):
+        imbue.train(config, env=42, out=tmp_path / "f")
