@@ -13,12 +13,13 @@ find_package(pybind11 2.6 REQUIRED CONFIG)
 # The module links the static library into a shared object.
 set_target_properties(imbue PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-pybind11_add_module(imbue_python MODULE python/src/module.cc python/src/python_env.cc)
+# NO_EXTRAS: no link-time optimization (the work is in the static library) and a quicker build.
+pybind11_add_module(imbue_python MODULE NO_EXTRAS python/src/module.cc python/src/python_env.cc)
 set_target_properties(imbue_python PROPERTIES
   OUTPUT_NAME _imbue
   LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python/imbue)
 target_link_libraries(imbue_python PRIVATE imbue)
-target_compile_options(imbue_python PRIVATE -Wall -Wextra)
+target_compile_options(imbue_python PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
 
 file(GLOB IMBUE_PYTHON_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/python/imbue/*.py)
 set(IMBUE_PYTHON_COPIES)
