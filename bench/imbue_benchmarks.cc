@@ -15,7 +15,9 @@
 
 #include "imbue/algo/losses.h"
 #include "imbue/algo/maddpg.h"
+#include "imbue/config/config.h"
 #include "imbue/env/grid/grid_navigation.h"
+#include "imbue/env/vector_env.h"
 #include "imbue/env/spread/spread.h"
 #include "imbue/nn/matmul.h"
 #include "imbue/nn/mlp.h"
@@ -58,6 +60,32 @@ void BM_EnvironmentStep(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * config.num_agents);
 }
 BENCHMARK(BM_EnvironmentStep)->Arg(1)->Arg(2)->Arg(8);
+
+// The same grid as K copies stepped by one VectorEnv::Step (what Python's
+// batched interface calls once per step): args {agents, K}, agent-steps/s.
+void BM_VectorEnvStep(benchmark::State& state) {
+  const int agents = static_cast<int>(state.range(0));
+  const int copies = static_cast<int>(state.range(1));
+  std::string table = "kind = \"grid\"\nobservation = \"full\"\n";
+  const auto definition = ParseEnvTable(table, "bench", agents);
+  if (!definition.ok()) {
+    state.SkipWithError(definition.message().c_str());
+    return;
+  }
+  VectorEnv envs(**definition, copies);
+  Rng rng(1);
+  std::vector<int> actions(static_cast<size_t>(16) * copies * agents);
+  for (int& a : actions) a = static_cast<int>(rng.UniformInt(kNumActions));
+  const size_t per_step = static_cast<size_t>(copies) * agents;
+  size_t cursor = 0;
+  for (auto _ : state) {
+    envs.Step(std::span<const int>(actions.data() + cursor, per_step));
+    cursor = (cursor + per_step) % actions.size();
+    benchmark::DoNotOptimize(envs.observations().data());
+  }
+  state.SetItemsProcessed(state.iterations() * copies * agents);
+}
+BENCHMARK(BM_VectorEnvStep)->ArgsProduct({{1, 2}, {1, 64, 256, 1024}});
 
 // Agent-steps per second of simple_spread (N agents and landmarks), through
 // the interface the trainer uses; episodes reset every 25 steps.

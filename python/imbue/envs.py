@@ -180,6 +180,11 @@ class VectorEnv:
         self._env = _imbue.VectorEnv(toml_text, n, int(num_envs))
         self.spec = self._env.spec
         self.num_envs = self._env.num_envs
+        # The buffers never move: their views are made once.
+        e = self._env
+        self.observations, self.rewards, self.terminated = e.observations, e.rewards, e.terminated
+        self.truncated, self.done, self.final_observations = e.truncated, e.done, e.final_observations
+        self._step = e.step
 
     def reset(self, seed=0):
         """Reseeds every copy: copy k with imbue._imbue.vector_seeds(seed, num_envs)[k]."""
@@ -189,9 +194,5 @@ class VectorEnv:
     def step(self, actions):
         """actions: integers [num_envs, num_agents]. Returns (observations,
         rewards, terminated, truncated), views updated in place."""
-        self._env.step(np.asarray(actions, dtype=np.int32))
-        e = self._env
-        return e.observations, e.rewards, e.terminated, e.truncated
-
-    def __getattr__(self, name):
-        return getattr(self._env, name)
+        self._step(actions)
+        return self.observations, self.rewards, self.terminated, self.truncated

@@ -59,12 +59,14 @@ def _progress(progress):
 
 
 def _env_factory(env):
-    """A zero-argument callable making fresh copies of the user's environment
-    (a trainer needs two: training and testing). An environment object is
-    copied with copy.deepcopy; a callable is called."""
+    """A zero-argument callable making fresh copies of the user's environment:
+    one to read its spec from, then one per environment imbue runs (a trainer
+    runs two: training and testing). An environment object is copied with
+    copy.deepcopy (the object itself is never stepped); a callable (a class,
+    a function) is called."""
     if env is None:
         return None
-    if hasattr(env, "possible_agents"):
+    if hasattr(env, "possible_agents") and not isinstance(env, type):
         return lambda: copy.deepcopy(env)
     if callable(env):
         return env
@@ -80,9 +82,12 @@ def _python_env_config(config, env, agents):
         text, _ = _config_text(config)
         base = tomllib.loads(text)
     base["env"] = {"kind": "python"}
-    sample = env() if callable(env) and not hasattr(env, "possible_agents") else env
+    sample = _env_factory(env)()
     names = list(sample.possible_agents)
     if agents is None:
+        if base.get("agents") and len(base["agents"]) != len(names):
+            raise ValueError(f"the config has {len(base['agents'])} [[agents]] tables for an environment with "
+                             f"{len(names)} agents ({names}); pass agents=[...] with one dict per agent")
         agents = base.get("agents") or [{} for _ in names]
     if len(agents) != len(names):
         raise ValueError(f"agents: {len(agents)} given for an environment with {len(names)} agents ({names})")
@@ -131,8 +136,14 @@ def train(config=None, overrides=None, out=None, progress=True, overwrite=False,
         if config is None:
             raise ValueError("train: give a config (a path or a dict), or env= to train on your own environment")
         text, source = _config_text(config)
-    outcome = _imbue.train(text, source, _overrides(overrides), "" if out is None else os.fspath(out), bool(overwrite),
-                           _progress(progress), factory, int(max_steps or 0))
+    try:
+        outcome = _imbue.train(text, source, _overrides(overrides), "" if out is None else os.fspath(out),
+                               bool(overwrite), _progress(progress), factory, int(max_steps or 0))
+    except _imbue.Error as error:
+        if "already holds a run" in str(error):
+            raise _imbue.Error(f"{error} (from Python: imbue.resume(run_dir) continues it, overwrite=True starts "
+                               "over)") from None
+        raise
     return Run(outcome["run_dir"], outcome=outcome, env=env)
 
 
@@ -207,9 +218,12 @@ class Run:
         for j, name in enumerate(header):
             values = [row[j] if j < len(row) else "" for row in body]
             try:
-                columns[name] = np.array([float(v) if v != "" else np.nan for v in values])
+                columns[name] = np.array([int(v) for v in values], dtype=np.int64)
             except ValueError:
-                columns[name] = np.array(values)
+                try:
+                    columns[name] = np.array([float(v) if v != "" else np.nan for v in values])
+                except ValueError:
+                    columns[name] = np.array(values)
         return columns
 
     def evaluate(self, episodes=1000, seed=12345, policy="argmax", trajectories=False, env=None):

@@ -33,12 +33,6 @@ namespace {
 
 using namespace pybind11::literals;
 
-// Every imbue Status that is not OK becomes this exception, its message the
-// C++ message unchanged.
-struct ImbueError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
 template <class T>
 T Unwrap(StatusOr<T> result) {
   if (!result.ok()) throw ImbueError(result.message());
@@ -66,6 +60,20 @@ py::dict SpecDict(const EnvSpec& spec) {
                   "max_steps"_a = spec.max_steps, "defines_success"_a = spec.defines_success);
 }
 
+// Actions as C ints, refusing arrays that are not of integers: a float
+// action would otherwise be truncated without a word.
+using IntArray = py::array_t<int, py::array::c_style | py::array::forcecast>;
+IntArray IntActions(const py::handle& actions) {
+  const py::array array = py::array::ensure(actions);
+  if (!array) throw py::type_error("actions: expected an array of integers");
+  const char kind = array.dtype().kind();
+  if (kind != 'i' && kind != 'u') {
+    throw py::type_error(fmt::format("actions: expected integers, got an array of dtype {}",
+                                     std::string(py::str(array.dtype()))));
+  }
+  return IntArray::ensure(array);
+}
+
 // One built-in environment, stepped from Python.
 class Env {
  public:
@@ -85,7 +93,9 @@ class Env {
       env_->ResetNext();
     }
   }
-  void Step(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+  void Step(const py::handle& given) {
+    const IntArray actions = IntActions(given);
+    if (env_->done()) throw std::logic_error("step: the episode has ended; call reset()");
     if (static_cast<size_t>(actions.size()) != actions_.size()) {
       throw py::value_error(fmt::format("step: expected {} actions (one per agent), got {}", actions_.size(),
                                         actions.size()));
@@ -94,7 +104,8 @@ class Env {
     env_->Step(actions_);
   }
   // Steps with the GIL released, for timing the environment from Python.
-  void StepMany(const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+  void StepMany(const py::handle& given) {
+    const IntArray actions = IntActions(given);
     const size_t n = actions_.size();
     if (actions.size() % static_cast<py::ssize_t>(n) != 0) throw py::value_error("step_many: actions per step");
     const int* data = actions.data();
@@ -119,7 +130,7 @@ class Env {
 };
 
 std::shared_ptr<const EnvDefinition> ParseEnv(const std::string& toml_text, int num_agents) {
-  return Unwrap(ParseEnvTable(toml_text, "env", num_agents));
+  return Unwrap(ParseEnvTable(toml_text, "make_env", num_agents));
 }
 
 py::dict ProgressDict(const IterationMetrics& m, const RunProgress& p) {
@@ -409,7 +420,8 @@ PYBIND11_MODULE(_imbue, m) {
       .def("reset", &VectorEnv::Reset, "seed"_a)
       .def(
           "step",
-          [](VectorEnv& e, const py::array_t<int, py::array::c_style | py::array::forcecast>& actions) {
+          [](VectorEnv& e, const py::handle& given) {
+            const IntArray actions = IntActions(given);
             const size_t expected = static_cast<size_t>(e.num_envs()) * e.spec().num_agents;
             if (static_cast<size_t>(actions.size()) != expected) {
               throw py::value_error(fmt::format("step: expected {} actions ({} copies x {} agents), got {}", expected,

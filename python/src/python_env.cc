@@ -264,8 +264,8 @@ std::string PythonEnvDefinition::ToToml() const {
 std::unique_ptr<MultiAgentEnv> PythonEnvDefinition::Make() const {
   py::gil_scoped_acquire gil;
   if (!attached()) {
-    throw std::runtime_error(fmt::format("this run was trained on the Python environment {}: pass it (env=...) to "
-                                         "imbue.evaluate or imbue.train to run it",
+    throw ImbueError(fmt::format("this run was trained on the Python environment {}: pass it (env=...) to "
+                                 "imbue.evaluate or imbue.resume to run it",
                                          spec_.name));
   }
   py::object env = (*factory_)();

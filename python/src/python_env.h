@@ -11,6 +11,7 @@
 // one (imbue.load, or the imbue command line, which cannot import it) gives
 // the spec for loading policies but cannot make environments.
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,12 @@
 namespace imbue::python {
 
 namespace py = pybind11;
+
+// Every imbue failure that reaches Python as imbue.Error (a RuntimeError),
+// its message the C++ message unchanged.
+struct ImbueError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 struct PythonEnvSpec {
   std::string name;                 // The environment's class name, for messages and config.toml.

@@ -57,25 +57,47 @@ void VectorEnv::Step(std::span<const int> actions) {
     throw std::invalid_argument(fmt::format("vector environment: Step takes {} actions ({} copies x {} agents), got {}",
                                             expected, num_envs(), num_agents_, actions.size()));
   }
+  // Every action is checked before any copy moves, so that a bad one leaves
+  // all copies as they were.
+  const int num_actions = spec().num_actions;
+  for (size_t j = 0; j < expected; ++j) {
+    if (static_cast<unsigned>(actions[j]) >= static_cast<unsigned>(num_actions)) {
+      throw std::out_of_range(fmt::format("vector environment: copy {}'s agent {} has action {}, not in 0..{}",
+                                          j / num_agents_, j % num_agents_, actions[j], num_actions - 1));
+    }
+  }
+  // Each copy's results are read once (one virtual call per array) and
+  // copied with plain loops: these are a few floats, where a library copy's
+  // call costs more than the copy.
+  const size_t agents = static_cast<size_t>(num_agents_);
+  const size_t size = static_cast<size_t>(observation_size_);
   for (int k = 0; k < num_envs(); ++k) {
     MultiAgentEnv& env = *envs_[k];
-    const size_t first = static_cast<size_t>(k) * num_agents_;
-    env.Step(actions.subspan(first, static_cast<size_t>(num_agents_)));
-    const std::span<const float> rewards = env.rewards();
-    const std::span<const uint8_t> terminated = env.terminated();
-    std::copy(rewards.begin(), rewards.end(), rewards_.begin() + static_cast<ptrdiff_t>(first));
-    std::copy(terminated.begin(), terminated.end(), terminated_.begin() + static_cast<ptrdiff_t>(first));
-    const bool truncated = env.truncated() && !env.all_terminated();
-    const bool done = env.done();
-    truncated_[k] = truncated;
+    const size_t first = static_cast<size_t>(k) * agents;
+    env.Step(actions.subspan(first, agents));
+    const float* rewards = env.rewards().data();
+    const uint8_t* terminated = env.terminated().data();
+    bool all_terminated = true;
+    for (size_t i = 0; i < agents; ++i) {
+      rewards_[first + i] = rewards[i];
+      terminated_[first + i] = terminated[i];
+      all_terminated = all_terminated && terminated[i] != 0;
+    }
+    const bool truncated = env.truncated();
+    const bool done = all_terminated || truncated;
+    truncated_[k] = truncated && !all_terminated;
     done_[k] = done;
     ++episode_steps_[k];
+    float* out = observations_.data() + static_cast<size_t>(k) * size;
     if (done) {
-      CopyObservations(k, final_observations_);
+      const float* last = env.observations().data();
+      float* final_out = final_observations_.data() + static_cast<size_t>(k) * size;
+      for (size_t j = 0; j < size; ++j) final_out[j] = last[j];
       env.ResetNext();
       episode_steps_[k] = 0;
     }
-    CopyObservations(k, observations_);
+    const float* obs = env.observations().data();
+    for (size_t j = 0; j < size; ++j) out[j] = obs[j];
   }
 }
 

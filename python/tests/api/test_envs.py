@@ -173,3 +173,26 @@ def test_vector_env_copies_step_like_single_envs(config_path):
     assert ended > 10
     with pytest.raises(ValueError, match="expected 8 actions"):
         venv.step(np.zeros(3, dtype=np.int32))
+
+
+def test_array_interfaces_refuse_what_they_would_misread(config_path):
+    env = imbue.make_env(config=config_path("paper-single.toml"))
+    env.reset(seed=1)
+    with pytest.raises(TypeError, match="expected integers"):
+        env.arrays.step(np.array([1.7]))
+    for _ in range(env.max_steps):
+        env.arrays.step(np.array([1], dtype=np.int32))
+        if env.arrays.done:
+            break
+    with pytest.raises(RuntimeError, match="episode has ended"):
+        env.arrays.step(np.array([1], dtype=np.int32))
+
+    venv = imbue.VectorEnv(num_envs=3, config=config_path("paper-dual.toml"))
+    venv.reset(seed=2)
+    venv.step(np.ones((3, 2), dtype=np.int32))
+    before = venv.observations.copy()
+    with pytest.raises(IndexError, match="copy 2's agent 1 has action 7"):
+        venv.step(np.array([[1, 1], [1, 1], [1, 7]], dtype=np.int32))
+    np.testing.assert_array_equal(before, venv.observations)  # no copy moved
+    with pytest.raises(TypeError, match="expected integers"):
+        venv.step(np.full((3, 2), 1.0))

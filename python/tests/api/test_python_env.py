@@ -97,3 +97,15 @@ def test_bad_environments_raise_python_exceptions_naming_the_problem(tmp_path, c
                     out=tmp_path / "e", progress=False)
     with pytest.raises(TypeError, match="parallel environment"):
         imbue.train(config, env=42, out=tmp_path / "f")
+
+
+def test_a_class_is_a_factory(tmp_path, config_path):
+    class SixBySix(NumpyGridEnv):
+        def __init__(self):
+            super().__init__(1, observation="full", reward="step", max_steps=50)
+
+    run = imbue.train(config_path("paper-single.toml"), env=SixBySix, agents=[{"prior": [0.0, 0.6, 0.4]}],
+                      overrides={"train.iterations": 3}, out=tmp_path / "r", progress=False)
+    assert run.outcome["iteration"] == 3
+    metrics = run.metrics()
+    assert metrics["iteration"].dtype == np.int64 and metrics["iteration"].tolist() == [1, 2, 3]
