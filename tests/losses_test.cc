@@ -72,6 +72,10 @@ double PenaltyByDefinition(RegularizerKind kind, const Md& mu, const Vd& prior, 
       for (int s = 0; s < mu.cols(); ++s)
         for (int j = 0; j < mu.rows(); ++j) total += mu(j, s) * std::log(mu(j, s) / std::max(prior(j), floor));
       return total / b;
+    case RegularizerKind::kEntropy:
+      for (int s = 0; s < mu.cols(); ++s)
+        for (int j = 0; j < mu.rows(); ++j) total += mu(j, s) * std::log(mu(j, s));
+      return total / b;
   }
   return 0;
 }
@@ -171,6 +175,11 @@ TEST(ActorLoss, PerStateL2GradientMatchesFiniteDifferences) {
 TEST(ActorLoss, PerStateKlGradientMatchesFiniteDifferences) {
   CheckActorLoss(RegularizerKind::kPerStateKl, 1, 2.0, 14);
   CheckActorLoss(RegularizerKind::kPerStateKl, 0, 0.5, 15);
+}
+
+TEST(ActorLoss, EntropyGradientMatchesFiniteDifferences) {
+  CheckActorLoss(RegularizerKind::kEntropy, 1, 2.0, 17);
+  CheckActorLoss(RegularizerKind::kEntropy, 0, 0.5, 18);
 }
 
 TEST(ActorLoss, LambdaZeroIsPlainPolicyGradient) {

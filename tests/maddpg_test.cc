@@ -219,7 +219,8 @@ TEST(Maddpg, TwoAgentUpdateIsAlgorithmOneForEachAgent) {
 // mean in each part).
 TEST(Maddpg, SplitBatchUpdateMatchesTheWholeBatch) {
   for (const RegularizerKind regularizer :
-       {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl}) {
+       {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl,
+        RegularizerKind::kEntropy}) {
     for (const int agents : {1, 2}) {
       for (const int threads : {2, 3}) {
         for (const double clip : {0.0, 0.05}) {

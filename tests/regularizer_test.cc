@@ -18,7 +18,7 @@ using imbue::testing::GradientsMatch;
 using imbue::testing::NumericGradient;
 
 constexpr RegularizerKind kKinds[] = {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
-                                      RegularizerKind::kPerStateKl};
+                                      RegularizerKind::kPerStateKl, RegularizerKind::kEntropy};
 
 // Two states, columns [0.2, 0.5, 0.3] and [0.4, 0.3, 0.3]; prior [0, 0.6, 0.4].
 Md TinyBatch() {
@@ -159,4 +159,22 @@ TEST(Regularizer, FloatKlWithUnderflowedProbabilityIsFinite) {
 }
 
 }  // namespace
+// The entropy bonus is minus the mean entropy, whatever the prior: uniform
+// distributions are its minimum, -log M.
+TEST(Regularizer, EntropyIsMinusTheMeanEntropyAndIgnoresThePrior) {
+  const Md mu = TinyBatch();
+  double expected = 0;
+  for (int b = 0; b < 2; ++b) {
+    for (int j = 0; j < 3; ++j) expected += mu(j, b) * std::log(mu(j, b));
+  }
+  EXPECT_NEAR(Penalty(RegularizerKind::kEntropy, mu, Prior()), expected / 2, 1e-12);
+  Vd other(3);
+  other << 0.5, 0.5, 0.0;
+  EXPECT_EQ(Penalty(RegularizerKind::kEntropy, mu, Prior()), Penalty(RegularizerKind::kEntropy, mu, other));
+  Md uniform = Md::Constant(3, 4, 1.0 / 3);
+  EXPECT_NEAR(Penalty(RegularizerKind::kEntropy, uniform, Prior()), -std::log(3.0), 1e-12);
+  EXPECT_LT(Penalty(RegularizerKind::kEntropy, uniform, Prior()), Penalty(RegularizerKind::kEntropy, mu, Prior()));
+  EXPECT_STREQ(RegularizerKindName(RegularizerKind::kEntropy), "entropy");
+}
+
 }  // namespace imbue

@@ -13,13 +13,14 @@ const char* RegularizerKindName(RegularizerKind kind) {
     case RegularizerKind::kBatchMeanL2: return "batch_mean_l2";
     case RegularizerKind::kPerStateL2: return "per_state_l2";
     case RegularizerKind::kPerStateKl: return "per_state_kl";
+    case RegularizerKind::kEntropy: return "entropy";
   }
   return "?";
 }
 
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind) {
   for (RegularizerKind k : {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
-                            RegularizerKind::kPerStateKl}) {
+                            RegularizerKind::kPerStateKl, RegularizerKind::kEntropy}) {
     if (name == RegularizerKindName(k)) {
       *kind = k;
       return true;

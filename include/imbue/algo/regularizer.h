@@ -21,6 +21,11 @@ enum class RegularizerKind {
   // (1/B) sum_b KL(mu(o_b) || max(pi0, floor)): zero-forcing, so an action whose
   // prior is 0 costs about log(1/floor) per unit of probability in every state.
   kPerStateKl,
+  // (1/B) sum_b sum_j mu_j(o_b) log mu_j(o_b): minus the policy's entropy per
+  // state, the maximum-entropy bonus (Haarnoja et al.) the paper starts from.
+  // It ignores the prior: lambda buys spread over every action, forbidden
+  // ones included, which is what a sweep compares the priors against.
+  kEntropy,
 };
 
 const char* RegularizerKindName(RegularizerKind kind);
@@ -73,6 +78,18 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
           const S log_ratio = std::log(p) - log_q[j];
           penalty += mu(j, b) * log_ratio;
           if (gradient != nullptr) (*gradient)(j, b) = inv_b * (log_ratio + S(1));
+        }
+      }
+      return inv_b * penalty;
+    }
+    case RegularizerKind::kEntropy: {
+      // L = (1/B) sum_jb mu_jb log mu_jb;  dL/dmu_jb = (1/B)(log mu_jb + 1)
+      S penalty = 0;
+      for (Eigen::Index b = 0; b < batch; ++b) {
+        for (Eigen::Index j = 0; j < actions; ++j) {
+          const S log_p = std::log(std::max(mu(j, b), static_cast<S>(kMinProbability)));
+          penalty += mu(j, b) * log_p;
+          if (gradient != nullptr) (*gradient)(j, b) = inv_b * (log_p + S(1));
         }
       }
       return inv_b * penalty;
