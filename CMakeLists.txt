@@ -56,6 +56,8 @@ add_library(imbue
   src/train/state.cc
   src/train/flops.cc
   src/train/bench.cc
+  src/sweep/sweep.cc
+  src/sweep/report.cc
   src/io/coding.cc
   src/io/files.cc
   src/io/checkpoint.cc
@@ -93,9 +95,15 @@ if(IMBUE_SANITIZE)
     $<INSTALL_INTERFACE:-fsanitize=address,undefined,float-cast-overflow>)
 endif()
 
-add_executable(imbue_cli apps/imbue/main.cc)
+option(IMBUE_MPI "Share a sweep's points among MPI ranks (OpenMPI; scripts/build.sh turns it on)" OFF)
+add_executable(imbue_cli apps/imbue/main.cc apps/imbue/sweep_command.cc)
 set_target_properties(imbue_cli PROPERTIES OUTPUT_NAME imbue)
 target_link_libraries(imbue_cli PRIVATE imbue CLI11::CLI11)
+if(IMBUE_MPI)
+  find_package(MPI REQUIRED COMPONENTS CXX)
+  target_link_libraries(imbue_cli PRIVATE MPI::MPI_CXX)
+  target_compile_definitions(imbue_cli PRIVATE IMBUE_WITH_MPI)
+endif()
 # `imbue plot` falls back to python/imbue_plot.py of this source tree when the
 # binary is neither installed nor in a build directory inside the tree.
 target_compile_definitions(imbue_cli PRIVATE IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -8,6 +8,8 @@
 //   imbue oracle CONFIG.toml [--set key=value]...
 //   imbue plot RUN_DIR [--out DIR]
 //   imbue bench CONFIG.toml... [--iterations N] [--set key=value]...
+//   imbue sweep SWEEP.toml [--out DIR] [--jobs N] [--set key=value]... [--index I] [--list]
+//   imbue report SWEEP_DIR [--out DIR]
 
 #include <algorithm>
 #include <cerrno>
@@ -37,6 +39,7 @@
 #include "imbue/train/bench.h"
 #include "imbue/train/run.h"
 #include "progress.h"
+#include "sweep_command.h"
 
 namespace {
 
@@ -466,6 +469,36 @@ int main(int argc, char** argv) {
   bench->add_option("--set", bench_args.sets, "Override a key in every config, e.g. --set train.threads=2")
       ->take_all();
 
+  imbue::cli::SweepArgs sweep_args;
+  CLI::App* sweep = app.add_subcommand(
+      "sweep", "Train and evaluate a base config at every point of a grid of config values (a sweep file:\n"
+               "base, [set], [axes], [[zip]], [eval]). Finished points are never run again, interrupted ones\n"
+               "resume, failed ones are recorded and retried on the next start. Under mpirun the ranks share\n"
+               "the points (rank 0 hands them out).");
+  sweep->add_option("sweep", sweep_args.sweep_path, "The sweep file, e.g. configs/sweeps/price-of-character.toml")
+      ->required();
+  sweep->add_option("--out", sweep_args.out, "The sweep directory (default runs/sweeps/NAME)");
+  sweep->add_option("--jobs,-j", sweep_args.jobs, "Points run side by side on this machine")
+      ->check(CLI::Range(1, 1024));
+  sweep->add_option("--set", sweep_args.sets, "Override a key in every point, e.g. --set train.iterations=50")
+      ->take_all();
+  sweep->add_flag("--oversubscribe", sweep_args.oversubscribe,
+                  "Allow more busy threads (jobs x threads per run) than cores");
+  sweep->add_option("--index", sweep_args.index,
+                    "Run only point I (0-based), e.g. --index $SLURM_ARRAY_TASK_ID in a Slurm job array")
+      ->check(CLI::Range(0, 100000000));
+  sweep->add_flag("--list", sweep_args.list, "List the points with their state; run nothing");
+  sweep->add_flag("--quiet,-q", sweep_args.quiet, "Report only failures and the summary");
+
+  imbue::cli::ReportArgs report_args;
+  CLI::App* report = app.add_subcommand(
+      "report", "Tables (CSV and Markdown) of a sweep's runs and of its settings over seeds (mean, 95% CI),\n"
+                "and its figures: the price of character (return against the distance to the prior, the\n"
+                "Pareto front marked) and each measure against lambda per regularizer.");
+  report->add_option("sweep_dir", report_args.sweep_dir, "A directory written by 'imbue sweep'")->required();
+  report->add_option("--out", report_args.out, "Where the tables and figures go (default SWEEP_DIR/report)");
+  report->add_flag("--no-figures", report_args.no_figures, "Tables only");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -481,5 +514,16 @@ int main(int argc, char** argv) {
   if (plot->parsed()) return RunPlot(plot_args, argv[0]);
   if (bench->parsed()) return RunBench(bench_args);
   if (inspect->parsed()) return RunInspect(inspect_args);
+  if (sweep->parsed()) {
+    InstallStopHandlers();
+    const int code = imbue::cli::RunSweepCommand(sweep_args, [] { return g_stop_signal != 0; });
+    return g_stop_signal != 0 ? 128 + g_stop_signal : code;
+  }
+  if (report->parsed()) {
+    std::string error;
+    const std::string script = FindPlotScript(argv[0], &error);
+    if (script.empty() && !report_args.no_figures) return Fail(error);
+    return imbue::cli::RunReportCommand(report_args, script);
+  }
   return RunEval(eval_args);
 }

@@ -1,0 +1,356 @@
+#include "sweep_command.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "imbue/config/config.h"
+#include "imbue/io/files.h"
+#include "imbue/sweep/report.h"
+#include "imbue/sweep/sweep.h"
+
+#ifdef IMBUE_WITH_MPI
+#include <mpi.h>
+#endif
+
+namespace imbue::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kBadInput = 2;
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "imbue: error: %s\n", message.c_str());
+  return kBadInput;
+}
+
+const char* OutcomeName(PointResult::Outcome outcome) {
+  switch (outcome) {
+    case PointResult::kRan: return "done";
+    case PointResult::kResumed: return "resumed and done";
+    case PointResult::kSkipped: return "already done";
+    case PointResult::kFailed: return "FAILED";
+  }
+  return "?";
+}
+
+// What the sweep did, counted as points end.
+struct Tally {
+  std::mutex mutex;
+  int ran = 0, resumed = 0, skipped = 0, failed = 0, stopped = 0, total = 0;
+  std::vector<std::string> failures;
+
+  void Add(const SweepPoint& point, const PointResult& result, int rank, bool quiet) {
+    const std::lock_guard<std::mutex> lock(mutex);
+    const bool was_stopped = result.outcome != PointResult::kFailed && result.error == "stopped";
+    if (was_stopped) {
+      ++stopped;
+    } else if (result.outcome == PointResult::kRan) {
+      ++ran;
+    } else if (result.outcome == PointResult::kResumed) {
+      ++resumed;
+    } else if (result.outcome == PointResult::kSkipped) {
+      ++skipped;
+    } else {
+      ++failed;
+      failures.push_back(fmt::format("{}: {}", point.name, result.error));
+    }
+    const int finished = ran + resumed + skipped + failed + stopped;
+    if (!quiet || result.outcome == PointResult::kFailed) {
+      std::fprintf(stderr, "[%d/%d] %s: %s%s%s\n", finished, total, point.name.c_str(),
+                   was_stopped ? "stopped (checkpointed)" : OutcomeName(result.outcome),
+                   result.outcome == PointResult::kSkipped || was_stopped
+                       ? ""
+                       : fmt::format(" in {:.1f} s", result.seconds).c_str(),
+                   rank >= 0 ? fmt::format(" (rank {})", rank).c_str() : "");
+    }
+  }
+
+  int Finish(const std::string& out, double seconds) {
+    std::fprintf(stderr, "sweep %s: %d points: %d ran, %d resumed, %d already done, %d failed%s in %.1f s\n",
+                 out.c_str(), total, ran, resumed, skipped, failed,
+                 stopped ? fmt::format(", {} stopped", stopped).c_str() : "", seconds);
+    for (const std::string& f : failures) std::fprintf(stderr, "  failed: %s\n", f.c_str());
+    if (failed == 0 && stopped == 0) std::fprintf(stderr, "report: imbue report %s\n", out.c_str());
+    return failed > 0 ? 1 : 0;
+  }
+};
+
+const char* EventFor(PointState state) {
+  return state == PointState::kInterrupted ? "resume" : state == PointState::kFailed ? "retry" : "start";
+}
+
+void LogResult(const std::string& out, const SweepPoint& point, const PointResult& result, int rank) {
+  if (result.outcome == PointResult::kSkipped) return;
+  if (result.outcome == PointResult::kFailed) {
+    AppendSweepEvent(out, point, "failed", rank, result.error);
+  } else if (result.error == "stopped") {
+    AppendSweepEvent(out, point, "stopped", rank);
+  } else {
+    AppendSweepEvent(out, point, "done", rank, fmt::format("{:.3f} s", result.seconds));
+  }
+}
+
+// Points side by side on this machine: `jobs` threads take the next point
+// as they finish one.
+int RunLocally(const SweepSpec& spec, const std::vector<SweepPoint>& points, const SweepArgs& args,
+               const std::string& out, const std::function<bool()>& should_stop) {
+  Tally tally;
+  tally.total = static_cast<int>(points.size());
+  std::atomic<size_t> next{0};
+  const auto start = std::chrono::steady_clock::now();
+  auto worker = [&] {
+    for (size_t i = next++; i < points.size(); i = next++) {
+      if (should_stop()) return;
+      const SweepPoint& point = points[i];
+      const PointState state = ReadPointState(out, point);
+      if (state != PointState::kFinished) AppendSweepEvent(out, point, EventFor(state), 0);
+      const PointResult result = RunSweepPoint(spec, point, out, should_stop);
+      LogResult(out, point, result, 0);
+      tally.Add(point, result, -1, args.quiet);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 1; j < args.jobs; ++j) threads.emplace_back(worker);
+  worker();
+  for (std::thread& t : threads) t.join();
+  return tally.Finish(out, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+}
+
+#ifdef IMBUE_WITH_MPI
+
+constexpr int kTagReady = 1;   // worker -> 0: {finished point or -1, outcome, seconds x 1000}
+constexpr int kTagWork = 2;    // 0 -> worker: {point index}
+constexpr int kTagStop = 3;    // 0 -> worker: no more points
+
+bool LaunchedByMpi() {
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"}) {
+    if (std::getenv(name) != nullptr) return true;
+  }
+  return false;
+}
+
+// Rank 0 hands out the points one at a time as ranks ask (runs differ in
+// length, so a static split would leave ranks idle), logs every event, and
+// gathers every point's outcome. It polls rather than blocking in MPI_Recv,
+// whose busy wait would take a core from the workers.
+int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, const std::string& out, int size,
+               const std::function<bool()>& should_stop) {
+  Tally tally;
+  tally.total = static_cast<int>(points.size());
+  const auto start = std::chrono::steady_clock::now();
+  size_t next = 0;
+  int working = size - 1;
+  // Finished points are counted at once and never handed out.
+  std::vector<size_t> queue;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (ReadPointState(out, points[i]) == PointState::kFinished) {
+      tally.Add(points[i], PointResult{PointResult::kSkipped, "", 0}, -1, args.quiet);
+    } else {
+      queue.push_back(i);
+    }
+  }
+  while (working > 0) {
+    int flag = 0;
+    MPI_Status status;
+    MPI_Iprobe(MPI_ANY_SOURCE, kTagReady, MPI_COMM_WORLD, &flag, &status);
+    if (!flag) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      continue;
+    }
+    long long message[3];
+    MPI_Recv(message, 3, MPI_LONG_LONG, status.MPI_SOURCE, kTagReady, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+    const int rank = status.MPI_SOURCE;
+    if (message[0] >= 0) {
+      const SweepPoint& point = points[static_cast<size_t>(message[0])];
+      PointResult result;
+      result.outcome = static_cast<PointResult::Outcome>(message[1]);
+      result.seconds = static_cast<double>(message[2]) / 1000.0;
+      if (result.outcome == PointResult::kFailed) {
+        // The worker wrote the error into the point's record.
+        const StatusOr<std::string> record = ReadFile((fs::path(out) / point.name / "point.json").string());
+        const nlohmann::json parsed =
+            record.ok() ? nlohmann::json::parse(*record, nullptr, false) : nlohmann::json();
+        result.error = parsed.is_object() ? parsed.value("error", "see point.json") : "see point.json";
+      } else if (message[1] == -2) {
+        result.outcome = PointResult::kRan;
+        result.error = "stopped";
+      }
+      LogResult(out, point, result, rank);
+      tally.Add(point, result, rank, args.quiet);
+    }
+    if (next < queue.size() && !should_stop()) {
+      const SweepPoint& point = points[queue[next]];
+      AppendSweepEvent(out, point, EventFor(ReadPointState(out, point)), rank);
+      int index = static_cast<int>(queue[next++]);
+      MPI_Send(&index, 1, MPI_INT, rank, kTagWork, MPI_COMM_WORLD);
+    } else {
+      int none = -1;
+      MPI_Send(&none, 1, MPI_INT, rank, kTagStop, MPI_COMM_WORLD);
+      --working;
+    }
+  }
+  return tally.Finish(out, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+}
+
+void Work(const SweepSpec& spec, const std::vector<SweepPoint>& points, const std::string& out,
+          const std::function<bool()>& should_stop) {
+  long long message[3] = {-1, 0, 0};
+  while (true) {
+    MPI_Send(message, 3, MPI_LONG_LONG, 0, kTagReady, MPI_COMM_WORLD);
+    int index = -1;
+    MPI_Status status;
+    MPI_Recv(&index, 1, MPI_INT, 0, MPI_ANY_TAG, MPI_COMM_WORLD, &status);
+    if (status.MPI_TAG == kTagStop) return;
+    const PointResult result = RunSweepPoint(spec, points[static_cast<size_t>(index)], out, should_stop);
+    const bool stopped = result.outcome != PointResult::kFailed && result.error == "stopped";
+    message[0] = index;
+    message[1] = stopped ? -2 : static_cast<long long>(result.outcome);
+    message[2] = static_cast<long long>(std::llround(result.seconds * 1000.0));
+  }
+}
+
+#endif  // IMBUE_WITH_MPI
+
+}  // namespace
+
+int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_stop) {
+  std::vector<ConfigOverride> sets;
+  for (const std::string& text : args.sets) {
+    const StatusOr<ConfigOverride> parsed = ParseOverride(text);
+    if (!parsed.ok()) return Fail(parsed.message());
+    sets.push_back(*parsed);
+  }
+  if (args.jobs < 1) return Fail(fmt::format("--jobs: expected at least 1, got {}", args.jobs));
+  const StatusOr<SweepSpec> spec = LoadSweep(args.sweep_path, sets);
+  if (!spec.ok()) return Fail(spec.message());
+  const std::vector<SweepPoint> points = ExpandSweep(*spec);
+  const std::string out =
+      args.out.empty() ? (fs::path("runs") / "sweeps" / fs::path(args.sweep_path).stem()).string() : args.out;
+
+  if (args.list) {
+    for (const SweepPoint& point : points) {
+      const PointState state = ReadPointState(out, point);
+      const char* what = state == PointState::kFinished      ? "done"
+                         : state == PointState::kInterrupted ? "interrupted"
+                         : state == PointState::kFailed      ? "failed"
+                                                             : "new";
+      std::printf("%d\t%s\t%s\n", point.index, what, point.name.c_str());
+    }
+    return 0;
+  }
+
+  // The thread budget: jobs x the threads one run keeps busy.
+  int threads_per_run = 1;
+  for (const SweepPoint& point : points) {
+    threads_per_run = std::max(threads_per_run, ThreadsPerRun(*SweepPointConfig(*spec, point)));
+  }
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+
+  bool under_mpi = false;
+  int rank = 0, size = 1;
+#ifdef IMBUE_WITH_MPI
+  under_mpi = LaunchedByMpi();
+  if (under_mpi) {
+    MPI_Init(nullptr, nullptr);
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+    MPI_Comm_size(MPI_COMM_WORLD, &size);
+  }
+#endif
+  auto finish = [&](int code) {
+#ifdef IMBUE_WITH_MPI
+    if (under_mpi) MPI_Finalize();
+#endif
+    return code;
+  };
+  if (args.index >= 0 && under_mpi && size > 1) {
+    return finish(Fail("--index runs one point (a Slurm array task's); under mpirun the ranks share all points"));
+  }
+  if (under_mpi && size > 1 && args.jobs != 1) {
+    return finish(Fail("--jobs: under mpirun each rank runs one point at a time; start more ranks instead"));
+  }
+  if (args.jobs * threads_per_run > cores && !args.oversubscribe) {
+    return finish(Fail(fmt::format(
+        "--jobs {} x {} threads per run (train.threads, train.agent_threads, train.batch_threads) = {} busy "
+        "threads on {} cores: lower --jobs, set the runs' threads with --set, or pass --oversubscribe",
+        args.jobs, threads_per_run, args.jobs * threads_per_run, cores)));
+  }
+  if (rank == 0) {
+    const Status manifest = WriteSweepManifest(*spec, points, out);
+    if (!manifest.ok()) return finish(Fail(manifest.message()));
+  }
+#ifdef IMBUE_WITH_MPI
+  if (under_mpi) MPI_Barrier(MPI_COMM_WORLD);  // The sweep directory exists for every rank.
+#endif
+
+  if (args.index >= 0) {
+    // One point: a Slurm array task's ($SLURM_ARRAY_TASK_ID).
+    if (args.index >= static_cast<int>(points.size())) {
+      return finish(Fail(fmt::format("--index {}: the sweep has points 0 to {}", args.index, points.size() - 1)));
+    }
+    const SweepPoint& point = points[static_cast<size_t>(args.index)];
+    const PointState state = ReadPointState(out, point);
+    if (state != PointState::kFinished) AppendSweepEvent(out, point, EventFor(state), args.index);
+    const PointResult result = RunSweepPoint(*spec, point, out, should_stop);
+    LogResult(out, point, result, args.index);
+    std::fprintf(stderr, "%s: %s%s\n", point.name.c_str(), OutcomeName(result.outcome),
+                 result.error.empty() ? "" : (": " + result.error).c_str());
+    return finish(result.outcome == PointResult::kFailed ? 1 : 0);
+  }
+#ifdef IMBUE_WITH_MPI
+  if (under_mpi && size > 1) {
+    int code = 0;
+    if (rank == 0) {
+      code = Coordinate(points, args, out, size, should_stop);
+    } else {
+      Work(*spec, points, out, should_stop);
+    }
+    MPI_Bcast(&code, 1, MPI_INT, 0, MPI_COMM_WORLD);
+    return finish(code);
+  }
+#endif
+  return finish(RunLocally(*spec, points, args, out, should_stop));
+}
+
+int RunReportCommand(const ReportArgs& args, const std::string& plot_script) {
+  const std::string out = args.out.empty() ? (fs::path(args.sweep_dir) / "report").string() : args.out;
+  const StatusOr<SweepReport> report = BuildSweepReport(args.sweep_dir);
+  if (!report.ok()) return Fail(report.message());
+  const Status written = WriteSweepReport(*report, out);
+  if (!written.ok()) return Fail(written.message());
+  std::fprintf(stderr, "report of %s: %zu runs, %zu settings: %s/{runs,settings}.{csv,md}\n", args.sweep_dir.c_str(),
+               report->runs.size(), report->settings.size(), out.c_str());
+  if (args.no_figures) return 0;
+  const fs::path script = fs::path(plot_script).parent_path() / "imbue_report_plot.py";
+  if (!fs::exists(script)) return Fail(fmt::format("{}: the report's figure script is missing", script.string()));
+  std::vector<std::string> command = {"/usr/bin/python3", script.string(), out};
+  const pid_t child = fork();
+  if (child == 0) {
+    std::vector<char*> argv;
+    for (std::string& part : command) argv.push_back(part.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    std::fprintf(stderr, "imbue: error: cannot run /usr/bin/python3 (install python3-matplotlib)\n");
+    _exit(127);
+  }
+  int status = 0;
+  if (child < 0 || waitpid(child, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    return Fail(fmt::format("the report's figures ({}) failed; the tables are written", script.string()));
+  }
+  return 0;
+}
+
+}  // namespace imbue::cli
