@@ -11,7 +11,10 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
+#include <cinttypes>
 #include <csignal>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -19,6 +22,7 @@
 #include <iostream>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -67,6 +71,34 @@ struct EvalArgs {
   bool json = false;
   bool render = false;
 };
+
+// An integer option parsed strictly: decimal digits only (a leading '-' where
+// the type is signed), the whole text, within [min, max]. CLI11's own
+// conversion wraps "-1" to 2^64-1 for an unsigned target, clamps values past
+// its range and takes "1e3"; any of those would run something other than what
+// was asked. A bad value throws CLI11's ValidationError naming the option,
+// which main turns into exit code 2.
+template <typename T>
+CLI::Option* AddIntegerOption(CLI::App* app, const std::string& name, T* target, T min, T max,
+                              const std::string& description) {
+  auto parse = [name, target, min, max](const std::string& text) {
+    T value{};
+    const char* end = text.data() + text.size();
+    const std::from_chars_result parsed = std::from_chars(text.data(), end, value);
+    if (parsed.ec == std::errc() && parsed.ptr == end && value >= min && value <= max) {
+      *target = value;
+      return;
+    }
+    const std::string range = fmt::format("an integer from {} to {}", min, max);
+    if (parsed.ec == std::errc::result_out_of_range || (parsed.ec == std::errc() && parsed.ptr == end)) {
+      throw CLI::ValidationError(name, fmt::format("{} is out of range: expected {}", text, range));
+    }
+    throw CLI::ValidationError(name, fmt::format("\"{}\" is not an integer: expected {}", text, range));
+  };
+  return app->add_option_function<std::string>(name, parse, description)
+      ->default_str(std::to_string(*target))
+      ->type_name(std::is_signed_v<T> ? "INT" : "UINT");
+}
 
 // Loads CONFIG with its --set overrides.
 imbue::StatusOr<imbue::RunConfig> LoadWithOverrides(const std::string& path, const std::vector<std::string>& sets) {
@@ -422,8 +454,8 @@ int main(int argc, char** argv) {
                    "A run directory written by 'imbue train' (for --policy random or scripted, a config file\n"
                    "will do)")
       ->required();
-  eval->add_option("--episodes", eval_args.episodes, "Evaluation episodes")->check(CLI::Range(1, 100000000));
-  eval->add_option("--seed", eval_args.seed, "Seed of the evaluation episodes");
+  AddIntegerOption(eval, "--episodes", &eval_args.episodes, 1, 100000000, "Evaluation episodes");
+  AddIntegerOption<uint64_t>(eval, "--seed", &eval_args.seed, 0, UINT64_MAX, "Seed of the evaluation episodes");
   eval->add_option("--policy", eval_args.policy,
                    "argmax (the deterministic policy, default), sample (actions drawn from the policy's\n"
                    "distribution: how a prior that forbids nothing is checked), or a baseline without the\n"
@@ -461,8 +493,8 @@ int main(int argc, char** argv) {
                "update), environment steps/s and the update's GFLOP/s beside a bare matrix product's.");
   bench->add_option("configs", bench_args.configs, "Configs to benchmark, e.g. configs/paper-single.toml")
       ->required();
-  bench->add_option("--iterations", bench_args.iterations, "Timed iterations")->check(CLI::Range(1, 1000000));
-  bench->add_option("--warmup", bench_args.warmup, "Untimed iterations first")->check(CLI::Range(0, 1000000));
+  AddIntegerOption(bench, "--iterations", &bench_args.iterations, 1, 1000000, "Timed iterations");
+  AddIntegerOption(bench, "--warmup", &bench_args.warmup, 0, 1000000, "Untimed iterations first");
   bench->add_option("--set", bench_args.sets, "Override a key in every config, e.g. --set train.threads=2")
       ->take_all();
 
