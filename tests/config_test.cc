@@ -593,6 +593,29 @@ TEST(ConfigToml, WritesShortestRoundTripNumbers) {
 // a key added later is covered too: a wrong type, -1 and 1e12 are each
 // rejected with a message naming the key. (algo.gradient_clip takes any
 // non-negative norm, so 1e12 is a valid, if useless, clip.)
+// Training computes in float32: a value valid in double that is another value
+// there (kl_floor = 1e-46 is a floor of 0, and every run diverged at iteration
+// 1) is refused naming its key, as is a Gumbel temperature whose logits overflow.
+TEST(Config, ValuesFloat32CannotHoldAreRefusedNamingTheKey) {
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"algo.kl_floor", "1e-46"},     {"algo.gamma", "1e-50"},      {"algo.tau", "1e-300"},
+      {"algo.lambda", "1e-46"},       {"algo.actor_lr", "1e-46"},   {"algo.critic_lr", "1e-46"},
+      {"algo.reward_scale", "1e-46"}, {"agents[0].lambda", "1e-46"}, {"agents[0].prior", "[1e-50, 0.6, 0.4]"},
+      {"explore.temperature", "1e-300"}, {"explore.temperature", "1e-37"},
+  };
+  for (const auto& [key, value] : bad) {
+    SCOPED_TRACE(key + " = " + value);
+    const std::string error = ParseError(kMinimal, {{key, value}, {"explore.kind", "gumbel"}});
+    EXPECT_NE(error.find(key), std::string::npos) << error;
+    EXPECT_TRUE(error.find("float32") != std::string::npos) << error;
+  }
+  // The smallest values that do work are accepted: a subnormal floor, a temperature at the bound.
+  EXPECT_FLOAT_EQ(static_cast<float>(ParseOk(kMinimal, {{"algo.kl_floor", "1e-40"}}).algo.kl_floor), 1e-40f);
+  EXPECT_GT(MinGumbelTemperature(), 2e-37);
+  EXPECT_LT(MinGumbelTemperature(), 3e-37);
+  ParseOk(kMinimal, {{"explore.kind", "gumbel"}, {"explore.temperature", "3e-37"}});
+}
+
 TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
   const StatusOr<RunConfig> preset = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/paper-dual.toml");
   ASSERT_TRUE(preset.ok()) << preset.message();

@@ -48,6 +48,31 @@ TEST(DivergenceGuard, ADivergingRunStopsNamingIterationAndNetworkAndWritesNoMode
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(run_dir) / "summary.json"));
 }
 
+// A non-finite action from the exploration (a temperature the config check
+// would refuse, set behind its back) is a divergence named as the exploration's,
+// not the critic's, before it reaches the replay buffer: the checkpoint before
+// it stays one the binary loads.
+TEST(DivergenceGuard, NamesTheExplorationWhenItsActionsAreNotFinite) {
+  RunConfig config = SingleAgent({{"explore.kind", "gumbel"}, {"train.iterations", "4"}});
+  config.explore.temperature = 1e-300;
+  Trainer trainer(config);
+  const IterationMetrics& m = trainer.RunIteration();
+  EXPECT_NE(m.divergence.find("agent 0 exploration"), std::string::npos) << m.divergence;
+  EXPECT_TRUE(m.divergence_in_exploration);
+  TrainerState state;
+  trainer.CaptureState(&state);
+  EXPECT_EQ(state.replay.size, 0);
+  EXPECT_EQ(state.env_steps, 0);
+
+  TempDir dir;
+  const StatusOr<TrainOutcome> trained = TrainToDirectory(config, dir / "run", TrainOptions{});
+  ASSERT_FALSE(trained.ok());
+  EXPECT_NE(trained.message().find("exploration"), std::string::npos) << trained.message();
+  EXPECT_NE(trained.message().find("explore.temperature"), std::string::npos) << trained.message();
+  EXPECT_EQ(trained.message().find("learning rates"), std::string::npos) << trained.message();
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(dir / "run") / "checkpoint.bin"));
+}
+
 TEST(DivergenceGuard, RaisesNoFalseAlarmOnAHealthyClippedRun) {
   const RunConfig config = SingleAgent({{"algo.actor_lr", "1e-3"}, {"algo.critic_lr", "1e-3"},
                                         {"algo.gradient_clip", "1.0"}, {"train.iterations", "20"}});

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "imbue/algo/regularizer.h"
 
@@ -27,6 +28,14 @@ bool ParseStoredAction(const std::string& name, StoredAction* stored) {
   else if (name == "executed") *stored = StoredAction::kExecuted;
   else return false;
   return true;
+}
+
+double MinGumbelTemperature() {
+  // |log mu + g| is largest for mu at its floor kMinProbability and the smallest
+  // g: U = 2^-53, the least positive Uniform(), gives g = -log(-log(2^-53)) = -3.6.
+  // log(1e-30) - 3.6 = -72.7; divided by T it must stay within float's range.
+  const double largest_logit = -std::log(kMinProbability) + std::log(-std::log(0x1.0p-53));
+  return largest_logit / static_cast<double>(std::numeric_limits<float>::max());
 }
 
 double NoiseScale(const ExplorationConfig& config, int iteration, int total_iterations) {

@@ -42,13 +42,18 @@ void ReadAgents(const toml::node& node, RunConfig& config) {
       if (!(p >= 0.0 && p <= 1.0)) {
         reader.Fail("prior", *prior, fmt::format("probabilities in [0, 1], found {}", p));
       }
+      // The networks hold the prior in float32: a tiny p there would be a forbidden action.
+      if (p > 0.0 && static_cast<float>(p) == 0.0f) {
+        reader.Fail("prior", *prior, fmt::format("probabilities that float32 can hold, found {}, which rounds to 0 "
+                                                 "there (write 0 to forbid the action)", p));
+      }
       sum += p;
     }
     if (std::abs(sum - 1.0) > 1e-6) {
       reader.Fail("prior", *prior, fmt::format("probabilities summing to 1, they sum to {}", sum));
     }
     double lambda = -1.0;
-    reader.Real("lambda", &lambda, 0.0, 1e9);
+    reader.Float("lambda", &lambda, 0.0, 1e9);
     config.agent_sets_lambda.push_back(lambda >= 0.0);
     spec.lambda = lambda;
     reader.RejectUnknownKeys();
@@ -98,19 +103,19 @@ std::shared_ptr<const EnvDefinition> ReadEnv(const toml::table* table, int num_a
 void ReadAlgo(const toml::table& table, RunConfig& config) {
   TableReader reader(table, "algo");
   MaddpgConfig& algo = config.algo;
-  reader.Real("gamma", &algo.gamma, 0.0, 1.0);
-  reader.Real("tau", &algo.tau, 0.0, 1.0, /*open_min=*/true);
-  reader.Real("lambda", &config.default_lambda, 0.0, 1e9);
+  reader.Float("gamma", &algo.gamma, 0.0, 1.0);
+  reader.Float("tau", &algo.tau, 0.0, 1.0, /*open_min=*/true);
+  reader.Float("lambda", &config.default_lambda, 0.0, 1e9);
   reader.Choice("regularizer", &algo.regularizer, ParseRegularizerKind,
                 {"batch_mean_l2", "per_state_l2", "per_state_kl"});
-  reader.Real("kl_floor", &algo.kl_floor, 0.0, 1.0, /*open_min=*/true, /*open_max=*/true);
+  reader.Float("kl_floor", &algo.kl_floor, 0.0, 1.0, /*open_min=*/true, /*open_max=*/true);
   reader.Choice("other_actions", &algo.other_actions, ParseOtherActions, {"current", "replay"});
   reader.Int("hidden_width", &algo.hidden_width, 1, 65536);
   reader.Int("hidden_layers", &algo.hidden_layers, 1, 64);
-  reader.Real("actor_lr", &algo.actor_optimizer.learning_rate, 0.0, 1e6, /*open_min=*/true);
-  reader.Real("critic_lr", &algo.critic_optimizer.learning_rate, 0.0, 1e6, /*open_min=*/true);
+  reader.Float("actor_lr", &algo.actor_optimizer.learning_rate, 0.0, 1e6, /*open_min=*/true);
+  reader.Float("critic_lr", &algo.critic_optimizer.learning_rate, 0.0, 1e6, /*open_min=*/true);
   reader.Int("batch_size", &algo.batch_size, 1, 1 << 24);
-  reader.Real("reward_scale", &algo.reward_scale, 0.0, 1e6, /*open_min=*/true);
+  reader.Float("reward_scale", &algo.reward_scale, 0.0, 1e6, /*open_min=*/true);
   reader.Real("gradient_clip", &algo.gradient_clip, 0.0, 1e12);
   reader.RejectUnknownKeys();
 }
@@ -123,6 +128,12 @@ void ReadExplore(const toml::table& table, RunConfig& config) {
   reader.Real("sigma_end", &explore.sigma_end, 0.0, 100.0);
   reader.Real("decay_fraction", &explore.decay_fraction, 0.0, 1.0);
   reader.Real("temperature", &explore.temperature, 0.0, 100.0, /*open_min=*/true);
+  if (explore.temperature < MinGumbelTemperature()) {
+    reader.Fail("temperature", *table.get("temperature"),
+                fmt::format("a temperature of at least {:.3g}: below it the Gumbel-softmax's logits (log mu + g) / T "
+                            "overflow float32 and the exploration's actions are NaN",
+                            MinGumbelTemperature()));
+  }
   reader.Choice("stored", &explore.stored, ParseStoredAction, {"behaviour", "executed"});
   reader.RejectUnknownKeys();
 }

@@ -1,6 +1,7 @@
 #include "imbue/config/table_reader.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <sstream>
 
@@ -59,6 +60,21 @@ void TableReader::Real(const std::string& key, double* out, double min, double m
   const bool above = open_max ? !(value < max) : !(value <= max);
   if (below || above) Fail(key, *node, fmt::format("a number in {}, got {}", range, value));
   *out = value;
+}
+
+void TableReader::Float(const std::string& key, double* out, double min, double max, bool open_min,
+                        bool open_max) {
+  Real(key, out, min, max, open_min, open_max);
+  const toml::node* node = table_.get(key);
+  if (node == nullptr) return;
+  const double value = NumberValue(*node);
+  const float narrowed = static_cast<float>(value);
+  if ((narrowed == 0.0f && value != 0.0) || std::isinf(narrowed)) {
+    Fail(key, *node, fmt::format("a number that float32, which training computes in, can hold: {} rounds to {} "
+                                 "there (magnitudes from {:g} to {:g} can be held)",
+                                 value, narrowed, std::numeric_limits<float>::denorm_min(),
+                                 std::numeric_limits<float>::max()));
+  }
 }
 
 void TableReader::String(const std::string& key, std::string* out) {

@@ -125,10 +125,11 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
           last_checkpoint > 0 || had_checkpoint
               ? fmt::format("the last good checkpoint is {} (iteration {})", checkpoint_path, last_checkpoint)
               : "no checkpoint was written before it (see train.checkpoint_interval)";
-      return Status::Error(fmt::format(
-          "training diverged at iteration {}: a NaN or infinity in the {}; {}. Lower the learning rates or set "
-          "algo.gradient_clip",
-          m.iteration, m.divergence, last_good));
+      const char* advice = m.divergence_in_exploration
+                               ? "Raise explore.temperature (Gumbel) or lower explore.sigma_start (Gaussian)"
+                               : "Lower the learning rates or set algo.gradient_clip";
+      return Status::Error(fmt::format("training diverged at iteration {}: a NaN or infinity in the {}; {}. {}",
+                                       m.iteration, m.divergence, last_good, advice));
     }
     progress.iteration = m.iteration;
     progress.last_test_return = log.last_test_return;

@@ -68,6 +68,8 @@ const IterationMetrics& Trainer::RunIteration() {
   const auto rollout_start = std::chrono::steady_clock::now();
   double return_sum = 0;
   stored_actions_.resize(num_actions, n);
+  metrics.divergence.clear();
+  metrics.divergence_in_exploration = false;
   for (int step = 0; step < config_.train.steps_per_iteration; ++step) {
     // The environment overwrites its observations in Step; the replay needs both.
     const std::span<const float> observed = env.observations();
@@ -75,7 +77,14 @@ const IterationMetrics& Trainer::RunIteration() {
     maddpg_->Act(observations_, distributions_);
     for (int i = 0; i < n; ++i) {
       executed_[i] = Explore(config_.explore, sigma, distributions_.col(i), noise_rng_, stored_actions_.col(i));
+      // A NaN here would poison the replay buffer, and every checkpoint after it.
+      if (!stored_actions_.col(i).allFinite() && metrics.divergence.empty()) {
+        metrics.divergence = fmt::format("agent {} exploration's action ({} exploration)", i,
+                                         ExplorationKindName(config_.explore.kind));
+        metrics.divergence_in_exploration = true;
+      }
     }
+    if (!metrics.divergence.empty()) break;
     env.Step(executed_);
     replay_.Add(observations_, stored_actions_, env.rewards(), env.observations(), env.terminated());
     for (int i = 0; i < n; ++i) episode_returns_[i] += env.rewards()[i];
@@ -104,7 +113,6 @@ const IterationMetrics& Trainer::RunIteration() {
     stats.mean_action.setZero(num_actions);
   }
   int updates = 0;
-  metrics.divergence.clear();
   if (replay_.size() >= config_.algo.batch_size) {
     for (int u = 0; u < config_.train.updates_per_iteration && metrics.divergence.empty(); ++u) {
       replay_.Sample(config_.algo.batch_size, sample_rng_, &batch_);

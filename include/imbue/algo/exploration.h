@@ -38,6 +38,11 @@ struct ExplorationConfig {
   StoredAction stored = StoredAction::kBehaviour;
 };
 
+// The smallest Gumbel-softmax temperature whose logits (log mu + g) / T stay
+// finite in float32 for every mu and every g the generator can draw: below it
+// the stored actions become NaN.
+double MinGumbelTemperature();
+
 // sigma at a given iteration of a run with total_iterations.
 double NoiseScale(const ExplorationConfig& config, int iteration, int total_iterations);
 

@@ -40,6 +40,11 @@ class TableReader {
   // A real number; integers are accepted. Bounds are closed unless open_min/open_max.
   void Real(const std::string& key, double* out, double min, double max, bool open_min = false,
             bool open_max = false);
+  // A real number the training arithmetic uses in float32 (Real's bounds, and
+  // also refused where it is not 0 but rounds to 0 there, or rounds to infinity):
+  // such a value would silently be another one, e.g. kl_floor = 1e-46 a floor of 0.
+  void Float(const std::string& key, double* out, double min, double max, bool open_min = false,
+             bool open_max = false);
   void String(const std::string& key, std::string* out);
   void Bool(const std::string& key, bool* out);
 

@@ -29,8 +29,12 @@ struct IterationMetrics {
   double update_seconds = 0;
   std::vector<AgentUpdateStats> agents;  // Averaged over the iteration's updates.
   // Non-empty when an update of this iteration produced a non-finite value: what
-  // ("agent 0 critic gradient"). The iteration stops at that update.
+  // ("agent 0 critic gradient"). The iteration stops at that update. Also when
+  // the exploration produced a non-finite action ("agent 0 exploration's
+  // action"): the rollout stops before it reaches the replay buffer, and no
+  // update runs.
   std::string divergence;
+  bool divergence_in_exploration = false;  // Which of the two: they need different fixes.
 };
 
 // The independent random streams of a run, all forked from the run's seed.
