@@ -493,6 +493,39 @@ TEST(Cli, BenchReportsEveryPhase) {
   }
 }
 
+// Every integer option is parsed strictly: no wrap-around of -1 to 2^64-1, no
+// clamping of 2^64, no "1e3" read as 1000, no "12abc" read as 12. Each exits 2
+// naming the option, before anything runs.
+TEST_F(CliTrained, IntegerOptionsAreParsedStrictly) {
+  const std::vector<std::string> bad_values = {"-1", "18446744073709551616", "1e3", "12abc", "0x10", " 5"};
+  struct Option {
+    std::vector<std::string> command;  // Without the option.
+    std::string name;
+  };
+  const std::vector<Option> options = {
+      {{"eval", run_dir_, "--episodes", "2"}, "--seed"},
+      {{"eval", run_dir_}, "--episodes"},
+      {{"bench", *dir_ / "good.toml", "--warmup", "0"}, "--iterations"},
+      {{"bench", *dir_ / "good.toml", "--iterations", "1"}, "--warmup"},
+  };
+  for (const Option& option : options) {
+    for (const std::string& value : bad_values) {
+      std::vector<std::string> args = option.command;
+      args.push_back(option.name + "=" + value);
+      const CliResult r = RunCli(args, *dir_);
+      EXPECT_EQ(r.exit_code, 2) << option.name << "=" << value << ": " << r.err;
+      EXPECT_NE(r.err.find(option.name), std::string::npos) << option.name << "=" << value << ": " << r.err;
+      EXPECT_NE(r.err.find("integer"), std::string::npos) << option.name << "=" << value << ": " << r.err;
+    }
+  }
+  // The ends of each range are accepted as given.
+  const CliResult max_seed = RunCli({"eval", run_dir_, "--episodes", "1", "--seed=18446744073709551615", "--json"},
+                                    *dir_);
+  ASSERT_EQ(max_seed.exit_code, 0) << max_seed.err;
+  EXPECT_EQ(json::parse(max_seed.out)["seed"].get<uint64_t>(), UINT64_MAX);
+  EXPECT_EQ(RunCli({"eval", run_dir_, "--episodes", "0"}, *dir_).exit_code, 2);
+}
+
 TEST(Cli, PlotOfADirectoryWithoutItsFilesFailsNamingTheFile) {
   TempDir dir;
   fs::create_directories(dir / "empty");
