@@ -6,5 +6,5 @@ cd "$(dirname "$0")/.."
 # -march=native: this script builds on the machine that runs the result. The CMake
 # default stays portable (IMBUE_NATIVE=OFF) for binaries meant to travel.
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DIMBUE_NATIVE=ON -DIMBUE_BUILD_BENCHMARKS=ON -DIMBUE_PYTHON=ON \
-  -DPython3_EXECUTABLE=/usr/bin/python3 "$@" > /dev/null
+  -DIMBUE_MPI=ON -DPython3_EXECUTABLE=/usr/bin/python3 "$@" > /dev/null
 cmake --build build -j "$(nproc)"

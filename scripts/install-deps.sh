@@ -11,6 +11,7 @@ packages=(
   clang libclang-rt-14-dev libtsan2
   python3-matplotlib python3-numpy
   pybind11-dev python3-dev python3-pytest python3-venv
+  libopenmpi-dev openmpi-bin
 )
 
 missing=()

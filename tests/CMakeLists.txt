@@ -90,3 +90,10 @@ add_subdirectory(install)
 imbue_test_program(imbue_spread_tests "SpreadLearning.*" spread_test.cc spread_learning_test.cc)
 # The bit-for-bit checks of spread's arithmetic recompute it here: unfused, as the environment is.
 set_source_files_properties(spread_test.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+
+# imbue sweep and imbue report end to end: exactly-once points, kill and
+# restart, a failing point, a Slurm array task, the report, and mpirun where
+# the build has MPI.
+add_test(NAME sweep_end_to_end
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sweep/sweep_test.sh $<TARGET_FILE:imbue_cli> ${PROJECT_SOURCE_DIR})
+set_tests_properties(sweep_end_to_end PROPERTIES LABELS "long;sweep" TIMEOUT 600)

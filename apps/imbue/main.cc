@@ -510,15 +510,13 @@ int main(int argc, char** argv) {
   sweep->add_option("sweep", sweep_args.sweep_path, "The sweep file, e.g. configs/sweeps/price-of-character.toml")
       ->required();
   sweep->add_option("--out", sweep_args.out, "The sweep directory (default runs/sweeps/NAME)");
-  sweep->add_option("--jobs,-j", sweep_args.jobs, "Points run side by side on this machine")
-      ->check(CLI::Range(1, 1024));
+  AddIntegerOption(sweep, "--jobs", &sweep_args.jobs, 1, 1024, "Points run side by side on this machine");
   sweep->add_option("--set", sweep_args.sets, "Override a key in every point, e.g. --set train.iterations=50")
       ->take_all();
   sweep->add_flag("--oversubscribe", sweep_args.oversubscribe,
                   "Allow more busy threads (jobs x threads per run) than cores");
-  sweep->add_option("--index", sweep_args.index,
-                    "Run only point I (0-based), e.g. --index $SLURM_ARRAY_TASK_ID in a Slurm job array")
-      ->check(CLI::Range(0, 100000000));
+  AddIntegerOption(sweep, "--index", &sweep_args.index, 0, 100000000,
+                   "Run only point I (0-based), e.g. --index $SLURM_ARRAY_TASK_ID in a Slurm job array");
   sweep->add_flag("--list", sweep_args.list, "List the points with their state; run nothing");
   sweep->add_flag("--quiet,-q", sweep_args.quiet, "Report only failures and the summary");
 
