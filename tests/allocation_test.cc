@@ -90,7 +90,7 @@ TEST(Allocation, CounterSeesAllocations) {
 // kernel the build has ("auto" is the blocked one where it is built).
 TEST(Allocation, NoHeapAllocationInsideAnIteration) {
   for (const std::string matmul : {"auto", "eigen"}) {
-    for (const std::string regularizer : {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy"}) {
+    for (const std::string regularizer : {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy", "masking"}) {
       for (const std::string preset : {"paper-single", "paper-dual"}) {
         Trainer trainer(Preset(preset, {{"algo.regularizer", regularizer},
                                         {"algo.hidden_width", "64"},

@@ -167,4 +167,32 @@ TEST(Explore, KindAndStoredNamesRoundTrip) {
 }
 
 }  // namespace
+// Masking: a disallowed action is never executed and is stored as 0, with
+// either kind of noise; without a mask the draws are those of before.
+TEST(Explore, AMaskedActionIsNeverExecutedNorStored) {
+  const uint8_t allowed[3] = {0, 1, 1};
+  for (const ExplorationKind kind : {ExplorationKind::kGaussian, ExplorationKind::kGumbel}) {
+    ExplorationConfig config;
+    config.kind = kind;
+    Rng rng(9);
+    Eigen::VectorXf mu(3), stored(3);
+    mu << 0.0f, 0.5f, 0.5f;
+    int counts[3] = {0, 0, 0};
+    for (int k = 0; k < 20000; ++k) {
+      const int executed = Explore(config, 2.0, mu, rng, stored, allowed);
+      ++counts[executed];
+      ASSERT_EQ(stored(0), 0.0f);
+      ASSERT_TRUE(stored.allFinite());
+    }
+    EXPECT_EQ(counts[0], 0) << ExplorationKindName(kind);
+    EXPECT_GT(counts[1], 5000) << ExplorationKindName(kind);
+    EXPECT_GT(counts[2], 5000) << ExplorationKindName(kind);
+    // Unmasked, the same noise executes action 0 often: the mask is what stops it.
+    Rng free_rng(9);
+    int zero = 0;
+    for (int k = 0; k < 20000; ++k) zero += Explore(config, 2.0, mu, free_rng, stored) == 0;
+    if (kind == ExplorationKind::kGaussian) EXPECT_GT(zero, 2000);
+  }
+}
+
 }  // namespace imbue

@@ -72,6 +72,8 @@ double PenaltyByDefinition(RegularizerKind kind, const Md& mu, const Vd& prior, 
       for (int s = 0; s < mu.cols(); ++s)
         for (int j = 0; j < mu.rows(); ++j) total += mu(j, s) * std::log(mu(j, s) / std::max(prior(j), floor));
       return total / b;
+    case RegularizerKind::kMasking:
+      return 0;  // Masking removes actions from the softmax; it has no penalty.
     case RegularizerKind::kEntropy:
       for (int s = 0; s < mu.cols(); ++s)
         for (int j = 0; j < mu.rows(); ++j) total += mu(j, s) * std::log(mu(j, s));

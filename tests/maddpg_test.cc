@@ -295,4 +295,35 @@ TEST(Maddpg, TwoAgentUpdateTouchesBothAndStaysFinite) {
 }
 
 }  // namespace
+// The masking regularizer: each agent's forbidden actions (prior 0) have
+// probability exactly 0 from its actor and its target actor, before and
+// after updates, also in a split update and in a copy of the model.
+TEST(Maddpg, MaskingRemovesForbiddenActionsFromEveryActor) {
+  for (const int batch_threads : {1, 2}) {
+    MaddpgConfig config = Config();
+    config.regularizer = RegularizerKind::kMasking;
+    config.batch_threads = batch_threads;
+    Maddpg maddpg(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}, AgentSpec{{0.4, 0.6, 0.0}, 2.0}}, 2, 3, 5);
+    const ReplayBatch batch = Batch(2, 2, 16, 4);
+    std::vector<AgentUpdateStats> stats;
+    for (int u = 0; u < 20; ++u) maddpg.Update(batch, stats);
+    EXPECT_EQ(stats[0].regularizer_loss, 0.0);
+    const Eigen::MatrixXf x = 3.0f * Eigen::MatrixXf::Random(4, 64);
+    for (int i = 0; i < 2; ++i) {
+      const int forbidden = i == 0 ? 0 : 2;
+      const Eigen::MatrixXf own = x.middleRows(2 * i, 2);
+      const Eigen::MatrixXf mu = maddpg.agent(i).actor.Forward(own);
+      const Eigen::MatrixXf target = maddpg.agent(i).target_actor.Forward(own);
+      EXPECT_EQ(mu.row(forbidden).cwiseAbs().maxCoeff(), 0.0f);
+      EXPECT_EQ(target.row(forbidden).cwiseAbs().maxCoeff(), 0.0f);
+      EXPECT_GT(mu.row(1).minCoeff(), 0.0f);
+      EXPECT_EQ(stats[i].mean_action(forbidden), 0.0f);
+    }
+    // Without masking the same model gives the forbidden actions mass.
+    config.regularizer = RegularizerKind::kPerStateL2;
+    Maddpg plain(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}, AgentSpec{{0.4, 0.6, 0.0}, 2.0}}, 2, 3, 5);
+    EXPECT_GT(plain.agent(0).actor.Forward(x.topRows(2)).row(0).minCoeff(), 0.0f);
+  }
+}
+
 }  // namespace imbue

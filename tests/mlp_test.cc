@@ -202,4 +202,36 @@ TEST(SoftUpdate, MixesSourceIntoTarget) {
 }
 
 }  // namespace
+// The masking regularizer's softmax: masked outputs exactly 0, the others
+// the softmax over the allowed logits, and gradients that match finite
+// differences with nothing flowing through a masked output.
+TEST(Mlp, MaskedSoftmaxOutputIsTheSoftmaxOverTheAllowedOutputs) {
+  Rng rng(41);
+  MlpD mlp({3, 6, 2, 4, OutputActivation::kSoftmax}, rng);
+  MlpD plain = mlp;
+  mlp.SetOutputMask({1, 0, 1, 1});
+  Md x = RandomMatrix(3, 5, 141);
+  const Md y = mlp.Forward(x);
+  const Md logits_softmax = plain.Forward(x);
+  for (int b = 0; b < 5; ++b) {
+    EXPECT_EQ(y(1, b), 0.0);
+    const double allowed = logits_softmax(0, b) + logits_softmax(2, b) + logits_softmax(3, b);
+    for (int j : {0, 2, 3}) EXPECT_NEAR(y(j, b), logits_softmax(j, b) / allowed, 1e-12);
+  }
+  const Md g = RandomMatrix(4, 5, 241);
+  auto loss = [&] { return (g.array() * mlp.Forward(x).array()).sum(); };
+  mlp.ZeroGradients();
+  mlp.Forward(x);
+  Md dx;
+  mlp.Backward(g, true, &dx);
+  const Eigen::VectorXd analytic = mlp.gradients();
+  EXPECT_TRUE(GradientsMatch(analytic, NumericGradient(loss, mlp.parameters().data(), mlp.num_parameters())));
+  EXPECT_TRUE(GradientsMatch(Eigen::Map<const Eigen::VectorXd>(dx.data(), dx.size()),
+                             NumericGradient(loss, x.data(), x.size())));
+  // The masked output's bias gets no gradient at all.
+  EXPECT_EQ(mlp.bias_gradients(mlp.num_layers() - 1)(1), 0.0);
+  EXPECT_THROW(mlp.SetOutputMask({0, 0, 0, 0}), std::invalid_argument);
+  EXPECT_THROW(mlp.SetOutputMask({1, 1}), std::invalid_argument);
+}
+
 }  // namespace imbue::nn

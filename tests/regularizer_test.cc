@@ -18,7 +18,8 @@ using imbue::testing::GradientsMatch;
 using imbue::testing::NumericGradient;
 
 constexpr RegularizerKind kKinds[] = {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
-                                      RegularizerKind::kPerStateKl, RegularizerKind::kEntropy};
+                                      RegularizerKind::kPerStateKl, RegularizerKind::kEntropy,
+                                      RegularizerKind::kMasking};
 
 // Two states, columns [0.2, 0.5, 0.3] and [0.4, 0.3, 0.3]; prior [0, 0.6, 0.4].
 Md TinyBatch() {

@@ -54,23 +54,45 @@ int Argmax(const Eigen::Ref<const Eigen::VectorXf>& values) {
 }
 
 int Explore(const ExplorationConfig& config, double sigma, const Eigen::Ref<const Eigen::VectorXf>& mu,
-            Rng& rng, Eigen::Ref<Eigen::VectorXf> stored) {
+            Rng& rng, Eigen::Ref<Eigen::VectorXf> stored, const uint8_t* allowed) {
   const Eigen::Index actions = mu.size();
+  // The largest allowed entry; the first of equal ones.
+  auto best_allowed = [&] {
+    int best = -1;
+    for (Eigen::Index j = 0; j < actions; ++j) {
+      if ((allowed == nullptr || allowed[j]) && (best < 0 || stored(j) > stored(best))) best = static_cast<int>(j);
+    }
+    return best;
+  };
   int executed = 0;
   if (config.kind == ExplorationKind::kGaussian) {
     for (Eigen::Index j = 0; j < actions; ++j) {
-      stored(j) = mu(j) + static_cast<float>(sigma * rng.Normal());
+      // The draw is taken for a disallowed action too, so that masking
+      // leaves the noise stream of every other action as it was.
+      const float noisy = mu(j) + static_cast<float>(sigma * rng.Normal());
+      stored(j) = allowed == nullptr || allowed[j] ? noisy : 0.0f;
     }
-    executed = Argmax(stored);
+    executed = allowed == nullptr ? Argmax(stored) : best_allowed();
   } else {
     for (Eigen::Index j = 0; j < actions; ++j) {
       const double log_p = std::log(std::max(static_cast<double>(mu(j)), kMinProbability));
       stored(j) = static_cast<float>((log_p + rng.Gumbel()) / config.temperature);
     }
     // Taken before the softmax, which could round two large gaps to equal zeros.
-    executed = Argmax(stored);
-    stored.array() -= stored.maxCoeff();
-    stored = stored.array().exp().matrix();
+    if (allowed == nullptr) {
+      executed = Argmax(stored);
+      stored.array() -= stored.maxCoeff();
+      stored = stored.array().exp().matrix();
+    } else {
+      executed = best_allowed();
+      const float top = stored(executed);
+      // Eigen's exp, as above, on the allowed entries; the others are 0.
+      for (Eigen::Index j = 0; j < actions; ++j) stored(j) = allowed[j] ? stored(j) - top : 0.0f;
+      // At most kMaxActions entries: on the stack, no allocation in the rollout.
+      Eigen::Matrix<float, Eigen::Dynamic, 1, 0, kMaxActions, 1> shifted = stored;
+      shifted = shifted.array().exp().matrix();
+      for (Eigen::Index j = 0; j < actions; ++j) stored(j) = allowed[j] ? shifted(j) : 0.0f;
+    }
     stored /= stored.sum();
   }
   if (config.stored == StoredAction::kExecuted) {

@@ -7,6 +7,17 @@
 #include <fmt/format.h>
 
 namespace imbue {
+namespace {
+
+// The masking regularizer's mask: the actions the prior gives any probability.
+std::vector<uint8_t> AllowedActions(const std::vector<double>& prior) {
+  std::vector<uint8_t> allowed(prior.size());
+  for (size_t j = 0; j < prior.size(); ++j) allowed[j] = prior[j] > 0.0;
+  return allowed;
+}
+
+}  // namespace
+
 
 const char* RegularizerKindName(RegularizerKind kind) {
   switch (kind) {
@@ -14,13 +25,15 @@ const char* RegularizerKindName(RegularizerKind kind) {
     case RegularizerKind::kPerStateL2: return "per_state_l2";
     case RegularizerKind::kPerStateKl: return "per_state_kl";
     case RegularizerKind::kEntropy: return "entropy";
+    case RegularizerKind::kMasking: return "masking";
   }
   return "?";
 }
 
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind) {
   for (RegularizerKind k : {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
-                            RegularizerKind::kPerStateKl, RegularizerKind::kEntropy}) {
+                            RegularizerKind::kPerStateKl, RegularizerKind::kEntropy,
+                            RegularizerKind::kMasking}) {
     if (name == RegularizerKindName(k)) {
       *kind = k;
       return true;
@@ -81,6 +94,7 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
     agent.prior.resize(num_actions);
     for (int j = 0; j < num_actions; ++j) agent.prior(j) = static_cast<float>(spec.prior[j]);
     agent.actor = nn::Mlp(actor_shape, init_rng);
+    if (config.regularizer == RegularizerKind::kMasking) agent.actor.SetOutputMask(AllowedActions(spec.prior));
     agent.critic = nn::Mlp(critic_shape, init_rng);
     agent.target_actor = agent.actor;  // theta' <- theta
     agent.target_critic = agent.critic;

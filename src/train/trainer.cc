@@ -76,7 +76,9 @@ const IterationMetrics& Trainer::RunIteration() {
     std::copy(observed.begin(), observed.end(), observations_.begin());
     maddpg_->Act(observations_, distributions_);
     for (int i = 0; i < n; ++i) {
-      executed_[i] = Explore(config_.explore, sigma, distributions_.col(i), noise_rng_, stored_actions_.col(i));
+      const std::vector<uint8_t>& mask = maddpg_->agent(i).actor.output_mask();
+      executed_[i] = Explore(config_.explore, sigma, distributions_.col(i), noise_rng_, stored_actions_.col(i),
+                             mask.empty() ? nullptr : mask.data());
       // A NaN here would poison the replay buffer, and every checkpoint after it.
       if (!stored_actions_.col(i).allFinite() && metrics.divergence.empty()) {
         metrics.divergence = fmt::format("agent {} exploration's action ({} exploration)", i,

@@ -48,8 +48,10 @@ double NoiseScale(const ExplorationConfig& config, int iteration, int total_iter
 
 // From mu [M] writes the stored vector into *stored [M] and returns the executed
 // action index. Ties in argmax go to the lowest index.
+// allowed: one flag per action (nullptr: all): a disallowed action is never
+// executed and is stored as 0, as the masked policy gives it.
 int Explore(const ExplorationConfig& config, double sigma, const Eigen::Ref<const Eigen::VectorXf>& mu,
-            Rng& rng, Eigen::Ref<Eigen::VectorXf> stored);
+            Rng& rng, Eigen::Ref<Eigen::VectorXf> stored, const uint8_t* allowed = nullptr);
 
 int Argmax(const Eigen::Ref<const Eigen::VectorXf>& values);
 

@@ -26,6 +26,12 @@ enum class RegularizerKind {
   // It ignores the prior: lambda buys spread over every action, forbidden
   // ones included, which is what a sweep compares the priors against.
   kEntropy,
+  // Action masking, the hard constraint a user would try first: actions
+  // whose prior is 0 are removed from the actor's softmax (probability
+  // exactly 0 in every state, in rollouts, targets and updates; exploration
+  // never executes them). No penalty: lambda has no effect, and the prior's
+  // preference among the allowed actions is not expressed.
+  kMasking,
 };
 
 const char* RegularizerKindName(RegularizerKind kind);
@@ -81,6 +87,10 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
         }
       }
       return inv_b * penalty;
+    }
+    case RegularizerKind::kMasking: {
+      if (gradient != nullptr) gradient->setZero();
+      return S(0);
     }
     case RegularizerKind::kEntropy: {
       // L = (1/B) sum_jb mu_jb log mu_jb;  dL/dmu_jb = (1/B)(log mu_jb + 1)

@@ -5,6 +5,11 @@
 
 #include <cmath>
 
+#include <cstdint>
+#include <limits>
+#include <type_traits>
+#include <vector>
+
 #include <Eigen/Core>
 
 #include "imbue/nn/matmul.h"
@@ -65,6 +70,28 @@ void SoftmaxForward(const X& x, Y&& y) {
     const auto column_max = x.col(b).maxCoeff();
     y.col(b) = (x.col(b).array() - column_max).exp().matrix();
     y.col(b) /= y.col(b).sum();
+  }
+}
+
+// The softmax over the allowed rows only (allowed[j] != 0): the others are
+// exactly 0. The backward pass is SoftmaxBackward's: with y_j = 0 a masked
+// row gets no gradient, and the allowed rows' Jacobian is that of the
+// softmax over them.
+template <class X, class Y>
+void MaskedSoftmaxForward(const X& x, Y&& y, const std::vector<uint8_t>& allowed) {
+  using S = typename std::decay_t<Y>::Scalar;
+  for (Eigen::Index b = 0; b < x.cols(); ++b) {
+    S column_max = -std::numeric_limits<S>::infinity();
+    for (Eigen::Index j = 0; j < x.rows(); ++j) {
+      if (allowed[j]) column_max = std::max(column_max, static_cast<S>(x(j, b)));
+    }
+    S sum = 0;
+    for (Eigen::Index j = 0; j < x.rows(); ++j) {
+      const S e = allowed[j] ? std::exp(static_cast<S>(x(j, b)) - column_max) : S(0);
+      y(j, b) = e;
+      sum += e;
+    }
+    y.col(b) /= sum;
   }
 }
 

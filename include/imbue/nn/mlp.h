@@ -4,6 +4,7 @@
 // vector; every layer's W and b are views into them, so Adam, soft target
 // updates, checkpoints and NaN checks each touch one contiguous array.
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
@@ -76,6 +77,20 @@ class BasicMlp {
   VectorMap bias_gradients(int k) { return {gradients_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
 
   void ZeroGradients() { gradients_.setZero(); }
+
+  // A softmax output over the allowed entries only (one flag per output):
+  // the others are exactly 0 in every forward pass, and get no gradient.
+  // Empty: every output allowed. Not a parameter: whoever builds the network
+  // sets it (algo/maddpg.cc, from the prior, for the "masking" regularizer).
+  void SetOutputMask(std::vector<uint8_t> allowed) {
+    if (!allowed.empty() && (static_cast<int>(allowed.size()) != shape_.output ||
+                             shape_.output_activation != OutputActivation::kSoftmax ||
+                             std::none_of(allowed.begin(), allowed.end(), [](uint8_t a) { return a != 0; }))) {
+      throw std::invalid_argument("SetOutputMask: one flag per softmax output, at least one allowed");
+    }
+    output_allowed_ = std::move(allowed);
+  }
+  const std::vector<uint8_t>& output_mask() const { return output_allowed_; }
 
   // Forward pass that caches every layer's output for Backward. x: [input, B].
   // Returns the output [output, B], valid until the next Forward.
@@ -154,7 +169,11 @@ class BasicMlp {
     if (k < num_layers() - 1) {
       ReluForward(out, out);
     } else if (shape_.output_activation == OutputActivation::kSoftmax) {
-      SoftmaxForward(out, out);
+      if (output_allowed_.empty()) {
+        SoftmaxForward(out, out);
+      } else {
+        MaskedSoftmaxForward(out, out, output_allowed_);
+      }
     }
   }
 
@@ -164,6 +183,7 @@ class BasicMlp {
   VectorS gradients_;
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
   std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
+  std::vector<uint8_t> output_allowed_;  // SetOutputMask's; empty: all allowed.
 };
 
 using Mlp = BasicMlp<float>;
