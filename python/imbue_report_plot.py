@@ -86,21 +86,33 @@ def save(figure, out, name):
 
 
 def price_of_character(rows, keys, out):
-    points = [(number(r["policy_tv"]), number(r["mean_return"])) for r in rows]
-    figure, axes = plt.subplots(figsize=(7.5, 5))
-    xs, ys = [p[0] for p in points], [p[1] for p in points]
-    axes.scatter(xs, ys, s=22, color="tab:blue", label="setting (mean over seeds)")
-    front = pareto(points)
-    if front:
-        axes.plot([xs[i] for i in front], [ys[i] for i in front], "-o", color="tab:red", ms=6, mfc="none",
-                  label="Pareto front")
-        for i in front:
-            axes.annotate(label(rows[i], keys), (xs[i], ys[i]), fontsize=7, xytext=(4, 4), textcoords="offset points")
-    axes.set_xlabel("distance to the prior: TV(prior, mean policy)")
-    axes.set_ylabel("mean return per episode")
-    axes.set_title("The price of character")
-    axes.legend(fontsize=8)
-    axes.grid(alpha=0.3)
+    """Two panels: the distance of the mean policy to the prior, and of the
+    executed frequencies (which a forbidden action taken in a few states
+    moves, where the mean policy barely moves)."""
+    distances = [("policy_tv", "TV(prior, mean policy)"), ("frequency_tv", "TV(prior, executed frequencies)")]
+    figure, panels = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
+    forbidden = [number(r["forbidden_actions"]) for r in rows]
+    for (column, title), axes in zip(distances, panels):
+        points = [(number(r[column]), number(r["mean_return"])) for r in rows]
+        xs, ys = [p[0] for p in points], [p[1] for p in points]
+        clean = [i for i, f in enumerate(forbidden) if f == 0]
+        dirty = [i for i, f in enumerate(forbidden) if not f == 0]
+        axes.scatter([xs[i] for i in clean], [ys[i] for i in clean], s=24, color="tab:blue",
+                     label="no forbidden action taken")
+        axes.scatter([xs[i] for i in dirty], [ys[i] for i in dirty], s=30, marker="x", color="tab:gray",
+                     label="forbidden actions taken")
+        front = pareto(points)
+        if front:
+            axes.plot([xs[i] for i in front], [ys[i] for i in front], "-o", color="tab:red", ms=7, mfc="none",
+                      label="Pareto front")
+            for i in front:
+                axes.annotate(label(rows[i], keys), (xs[i], ys[i]), fontsize=7, xytext=(4, 4),
+                              textcoords="offset points")
+        axes.set_xlabel(f"distance to the prior: {title}")
+        axes.grid(alpha=0.3)
+    panels[0].set_ylabel("mean return per episode")
+    panels[0].legend(fontsize=8)
+    figure.suptitle("The price of character: each setting's mean over seeds")
     save(figure, out, "price_of_character")
 
 
