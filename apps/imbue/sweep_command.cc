@@ -43,6 +43,7 @@ const char* OutcomeName(PointResult::Outcome outcome) {
     case PointResult::kResumed: return "resumed and done";
     case PointResult::kSkipped: return "already done";
     case PointResult::kFailed: return "FAILED";
+    case PointResult::kStopped: return "stopped (checkpointed)";
   }
   return "?";
 }
@@ -55,7 +56,7 @@ struct Tally {
 
   void Add(const SweepPoint& point, const PointResult& result, int rank, bool quiet) {
     const std::lock_guard<std::mutex> lock(mutex);
-    const bool was_stopped = result.outcome != PointResult::kFailed && result.error == "stopped";
+    const bool was_stopped = result.outcome == PointResult::kStopped;
     if (was_stopped) {
       ++stopped;
     } else if (result.outcome == PointResult::kRan) {
@@ -71,7 +72,7 @@ struct Tally {
     const int finished = ran + resumed + skipped + failed + stopped;
     if (!quiet || result.outcome == PointResult::kFailed) {
       std::fprintf(stderr, "[%d/%d] %s: %s%s%s\n", finished, total, point.name.c_str(),
-                   was_stopped ? "stopped (checkpointed)" : OutcomeName(result.outcome),
+                   OutcomeName(result.outcome),
                    result.outcome == PointResult::kSkipped || was_stopped
                        ? ""
                        : fmt::format(" in {:.1f} s", result.seconds).c_str(),
@@ -97,7 +98,7 @@ void LogResult(const std::string& out, const SweepPoint& point, const PointResul
   if (result.outcome == PointResult::kSkipped) return;
   if (result.outcome == PointResult::kFailed) {
     AppendSweepEvent(out, point, "failed", rank, result.error);
-  } else if (result.error == "stopped") {
+  } else if (result.outcome == PointResult::kStopped) {
     AppendSweepEvent(out, point, "stopped", rank);
   } else {
     AppendSweepEvent(out, point, "done", rank, fmt::format("{:.3f} s", result.seconds));
@@ -185,9 +186,6 @@ int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, con
         const nlohmann::json parsed =
             record.ok() ? nlohmann::json::parse(*record, nullptr, false) : nlohmann::json();
         result.error = parsed.is_object() ? parsed.value("error", "see point.json") : "see point.json";
-      } else if (message[1] == -2) {
-        result.outcome = PointResult::kRan;
-        result.error = "stopped";
       }
       LogResult(out, point, result, rank);
       tally.Add(point, result, rank, args.quiet);
@@ -216,9 +214,8 @@ void Work(const SweepSpec& spec, const std::vector<SweepPoint>& points, const st
     MPI_Recv(&index, 1, MPI_INT, 0, MPI_ANY_TAG, MPI_COMM_WORLD, &status);
     if (status.MPI_TAG == kTagStop) return;
     const PointResult result = RunSweepPoint(spec, points[static_cast<size_t>(index)], out, should_stop);
-    const bool stopped = result.outcome != PointResult::kFailed && result.error == "stopped";
     message[0] = index;
-    message[1] = stopped ? -2 : static_cast<long long>(result.outcome);
+    message[1] = static_cast<long long>(result.outcome);
     message[2] = static_cast<long long>(std::llround(result.seconds * 1000.0));
   }
 }
@@ -254,10 +251,7 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
   }
 
   // The thread budget: jobs x the threads one run keeps busy.
-  int threads_per_run = 1;
-  for (const SweepPoint& point : points) {
-    threads_per_run = std::max(threads_per_run, ThreadsPerRun(*SweepPointConfig(*spec, point)));
-  }
+  const int threads_per_run = spec->threads_per_run;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 
   bool under_mpi = false;

@@ -145,10 +145,14 @@ StatusOr<SweepSpec> LoadSweep(const std::string& path, const std::vector<ConfigO
   if (!fs::exists(path)) return Status::Error(fmt::format("{}: no such sweep file", path));
   StatusOr<SweepSpec> spec = ReadSweep(path, extra_sets);
   if (!spec.ok()) return spec;
+  StatusOr<std::string> base = ReadFile(spec->base_config_path);
+  if (!base.ok()) return Status::Error(fmt::format("{}: base: {}", path, base.message()));
+  spec->base_config_text = std::move(*base);
   // Every point must make a valid config: found now, not hours into the sweep.
   for (const SweepPoint& point : ExpandSweep(*spec)) {
     const StatusOr<RunConfig> config = SweepPointConfig(*spec, point);
     if (!config.ok()) return Status::Error(fmt::format("{}: point {}: {}", path, point.name, config.message()));
+    spec->threads_per_run = std::max(spec->threads_per_run, ThreadsPerRun(*config));
   }
   return spec;
 }
@@ -192,7 +196,7 @@ std::vector<SweepPoint> ExpandSweep(const SweepSpec& spec) {
 }
 
 StatusOr<RunConfig> SweepPointConfig(const SweepSpec& spec, const SweepPoint& point) {
-  return LoadRunConfig(spec.base_config_path, point.overrides);
+  return ParseRunConfig(spec.base_config_text, spec.base_config_path, point.overrides);
 }
 
 namespace {
@@ -257,7 +261,7 @@ PointResult RunSweepPoint(const SweepSpec& spec, const SweepPoint& point, const 
     }
     if (!trained.ok()) return fail(trained.message());
     if (trained->stopped) {
-      result.error = "stopped";
+      result.outcome = PointResult::kStopped;
       result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       return result;
     }

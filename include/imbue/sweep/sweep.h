@@ -42,6 +42,8 @@ struct SweepAxis {
 struct SweepSpec {
   std::string path;                  // The sweep file.
   std::string base_config_path;      // Resolved against the sweep file's folder.
+  std::string base_config_text;      // Its TOML, read once: every point's config is parsed from it.
+  int threads_per_run = 1;           // The most threads any point's run keeps busy (ThreadsPerRun).
   std::vector<ConfigOverride> sets;  // [set], then any given on the command line.
   std::vector<SweepAxis> axes;
   int eval_episodes = 1000;
@@ -71,7 +73,8 @@ enum class PointState { kNew, kInterrupted, kFinished, kFailed };
 PointState ReadPointState(const std::string& sweep_dir, const SweepPoint& point);
 
 struct PointResult {
-  enum Outcome { kRan, kResumed, kSkipped, kFailed } outcome = kRan;
+  // kStopped: should_stop asked, the run is checkpointed and the point left interrupted.
+  enum Outcome { kRan, kResumed, kSkipped, kFailed, kStopped } outcome = kRan;
   std::string error;       // Where it failed.
   double seconds = 0;      // Training and evaluation, this session.
 };
