@@ -2,6 +2,7 @@
 // train then eval produce the documented files and consistent JSON.
 
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -26,10 +27,15 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using imbue::testing::CliResult;
+using imbue::testing::Quote;
 using imbue::testing::ReadAll;
 using imbue::testing::RunCli;
 using imbue::testing::TempDir;
 using imbue::testing::WriteAll;
+
+// Iterations of kGoodConfig that take about 2 s: long enough for a second
+// process to find the first one running.
+const char* const kLongIterations = "3000";
 
 // A small, valid config: the spec's environment and one right-turning agent.
 const char* const kGoodConfig = R"(name = "cli-test"
@@ -227,6 +233,88 @@ TEST_F(CliTrained, TrainRefusesToOverwriteWithoutForce) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(run_dir_), std::string::npos) << r.err;
   EXPECT_EQ(ReadAll(checkpoint), before);
+}
+
+// Every result file guards a run, not checkpoint.bin alone: a finished run
+// whose checkpoint was moved away still has its log and its evaluation, which
+// a new run must not silently replace or leave beside its own networks.
+TEST(Cli, TrainRefusesADirectoryHoldingAnyResultFile) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const std::string run = dir / "run";
+  const std::vector<std::string> train = {"train", dir / "good.toml", "--set", "train.iterations=3",
+                                          "--out", run, "-q"};
+  ASSERT_EQ(RunCli(train, dir).exit_code, 0);
+  WriteAll(fs::path(run) / "evaluation.json", "{\"of\": \"the first run\"}\n");
+  WriteAll(fs::path(run) / "trajectories.jsonl", "{}\n");
+  fs::remove(fs::path(run) / "checkpoint.bin");
+  for (const char* kept : {"metrics.csv", "summary.json", "evaluation.json", "trajectories.jsonl"}) {
+    const std::string before = ReadAll(fs::path(run) / kept);
+    const CliResult refused = RunCli(train, dir);
+    EXPECT_EQ(refused.exit_code, 2) << kept << ": " << refused.err;
+    EXPECT_NE(refused.err.find(std::string("(") + kept + ")"), std::string::npos) << refused.err;
+    EXPECT_EQ(ReadAll(fs::path(run) / kept), before) << kept;
+    fs::remove(fs::path(run) / kept);  // The next file alone still guards the run.
+  }
+  // Only the config is left: a train of another config is refused, of the same one goes ahead.
+  std::vector<std::string> other = train;
+  other.insert(other.end(), {"--set", "seed=8"});
+  const CliResult another = RunCli(other, dir);
+  EXPECT_EQ(another.exit_code, 2) << another.err;
+  EXPECT_NE(another.err.find("(config.toml)"), std::string::npos) << another.err;
+  EXPECT_EQ(RunCli(train, dir).exit_code, 0);
+
+  // --force starts over and deletes the older run's evaluation with it.
+  WriteAll(fs::path(run) / "evaluation.json", "{}\n");
+  WriteAll(fs::path(run) / "trajectories.jsonl", "{}\n");
+  std::vector<std::string> forced = other;
+  forced.push_back("--force");
+  ASSERT_EQ(RunCli(forced, dir).exit_code, 0);
+  EXPECT_FALSE(fs::exists(fs::path(run) / "evaluation.json"));
+  EXPECT_FALSE(fs::exists(fs::path(run) / "trajectories.jsonl"));
+  EXPECT_NE(ReadAll(fs::path(run) / "config.toml").find("seed = 8"), std::string::npos);
+}
+
+TEST(Cli, TrainOfADirectorySaysItIsADirectory) {
+  TempDir dir;
+  fs::create_directories(dir / "a-run");
+  const CliResult r = RunCli({"train", dir / "a-run", "-q"}, dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("is a directory"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--resume"), std::string::npos) << r.err;
+}
+
+// The checkpoint carries its config: resume writes a deleted config.toml back
+// from it, byte for byte as train wrote it, and the run ends as it would have.
+TEST(Cli, ResumeRecoversADeletedConfigFromTheCheckpoint) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const std::string whole = dir / "whole", cut = dir / "cut";
+  auto train = [&](const std::string& out, const char* iterations) {
+    return RunCli({"train", dir / "good.toml", "--set", std::string("train.iterations=") + iterations, "--set",
+                   "train.checkpoint_interval=2", "--out", out, "-q"},
+                  dir);
+  };
+  ASSERT_EQ(train(whole, "6").exit_code, 0);
+  ASSERT_EQ(train(cut, "6").exit_code, 0);
+  const std::string config = ReadAll(fs::path(cut) / "config.toml");
+  fs::remove(fs::path(cut) / "config.toml");
+  fs::remove(fs::path(cut) / "summary.json");
+  const CliResult resumed = RunCli({"train", "--resume", cut, "-q"}, dir);
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
+  EXPECT_EQ(ReadAll(fs::path(cut) / "config.toml"), config);
+  EXPECT_TRUE(fs::exists(fs::path(cut) / "summary.json"));
+  // The networks are those of the same run never interrupted.
+  const CliResult eval_cut = RunCli({"eval", cut, "--episodes", "5", "--json"}, dir);
+  const CliResult eval_whole = RunCli({"eval", whole, "--episodes", "5", "--json"}, dir);
+  ASSERT_EQ(eval_cut.exit_code, 0) << eval_cut.err;
+  EXPECT_TRUE(eval_cut.out == eval_whole.out);
+  // Neither file: nothing to resume, said as such.
+  fs::remove(fs::path(cut) / "config.toml");
+  fs::remove(fs::path(cut) / "checkpoint.bin");
+  const CliResult nothing = RunCli({"train", "--resume", cut, "-q"}, dir);
+  EXPECT_EQ(nothing.exit_code, 2);
+  EXPECT_NE(nothing.err.find("nothing to resume"), std::string::npos) << nothing.err;
 }
 
 std::vector<json> ReadJsonLines(const std::string& path) {
@@ -524,6 +612,52 @@ TEST_F(CliTrained, IntegerOptionsAreParsedStrictly) {
   ASSERT_EQ(max_seed.exit_code, 0) << max_seed.err;
   EXPECT_EQ(json::parse(max_seed.out)["seed"].get<uint64_t>(), UINT64_MAX);
   EXPECT_EQ(RunCli({"eval", run_dir_, "--episodes", "0"}, *dir_).exit_code, 2);
+}
+
+// A run directory is written by one process at a time: a second `train` into
+// the same --out, or a second `train --resume`, started while the first runs,
+// exits 2 naming the holder's pid and changes nothing; the first, SIGKILLed,
+// leaves no stuck lock: its run resumes.
+TEST(Cli, ASecondProcessIsRefusedARunDirectoryInUse) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const std::string run = dir / "run";
+  const std::string pid_file = dir / "pid";
+  const std::string background = Quote(IMBUE_CLI_PATH) + " train " + Quote(dir / "good.toml") +
+                                 " --set train.iterations=" + kLongIterations + " --out " + Quote(run) +
+                                 " -q >/dev/null 2>&1 </dev/null & echo $! >" + Quote(pid_file);
+  ASSERT_EQ(std::system(background.c_str()), 0);
+  std::string pid;
+  for (int wait = 0; wait < 400 && (pid.empty() || pid.back() != '\n'); ++wait) {
+    usleep(10000);
+    pid = fs::exists(pid_file) ? ReadAll(pid_file) : "";
+  }
+  ASSERT_FALSE(pid.empty());
+  pid.pop_back();
+  // The holder has its lock once its pid is in the lock file.
+  for (int wait = 0; wait < 400 && (!fs::exists(fs::path(run) / "lock") || ReadAll(fs::path(run) / "lock") != pid);
+       ++wait) {
+    usleep(10000);
+  }
+  ASSERT_EQ(ReadAll(fs::path(run) / "lock"), pid);
+  const CliResult second = RunCli({"train", dir / "good.toml", "--set", "seed=9", "--out", run, "-q"}, dir);
+  EXPECT_EQ(second.exit_code, 2) << second.err;
+  EXPECT_NE(second.err.find("in use"), std::string::npos) << second.err;
+  EXPECT_NE(second.err.find("pid " + pid), std::string::npos) << second.err;
+  const CliResult resume = RunCli({"train", "--resume", run, "-q"}, dir);
+  EXPECT_EQ(resume.exit_code, 2) << resume.err;
+  EXPECT_NE(resume.err.find("pid " + pid), std::string::npos) << resume.err;
+  const CliResult force = RunCli({"train", dir / "good.toml", "--out", run, "--force", "-q"}, dir);
+  EXPECT_EQ(force.exit_code, 2) << force.err;
+  // The first is still the only writer: its config is the one in the directory.
+  EXPECT_EQ(ReadAll(fs::path(run) / "config.toml").find("seed = 9"), std::string::npos);
+
+  ASSERT_EQ(std::system(("kill -KILL " + pid + "; while kill -0 " + pid + " 2>/dev/null; do sleep 0.01; done").c_str()),
+            0);
+  const CliResult after = RunCli({"train", "--resume", run, "-q"}, dir);
+  EXPECT_EQ(after.exit_code, 0) << after.err;
+  EXPECT_TRUE(fs::exists(fs::path(run) / "summary.json"));
+  EXPECT_EQ(ReadAll(fs::path(run) / "lock"), "");  // Emptied by the holder that ended.
 }
 
 TEST(Cli, PlotOfADirectoryWithoutItsFilesFailsNamingTheFile) {

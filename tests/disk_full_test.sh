@@ -31,9 +31,9 @@ sets=(train.iterations=40 train.checkpoint_interval=10)
 rc=0
 "$imbue" train "$config" --set "${sets[@]}" --out "$small/run" -q 2> "$work/stderr" || rc=$?
 [ "$rc" -eq 2 ] || fail "expected exit 2 on a full disk, got $rc"
-grep -q "checkpoint.bin.tmp: write failed: No space left on device" "$work/stderr" ||
+grep -Eq "checkpoint\.bin\.tmp\.[0-9]+: write failed: No space left on device" "$work/stderr" ||
   fail "the message does not name the file and the error: $(cat "$work/stderr")"
-[ ! -e "$small/run/checkpoint.bin.tmp" ] || fail "a temporary file was left behind"
+! compgen -G "$small/run/checkpoint.bin.tmp*" > /dev/null || fail "a temporary file was left behind"
 "$imbue" inspect "$small/run" --json > "$work/kept.json" || fail "the last checkpoint is not whole"
 grep -q '"iteration": 10,' "$work/kept.json" || fail "the last checkpoint is not iteration 10's"
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -14,6 +15,7 @@
 #include "imbue/algo/regularizer.h"
 #include "imbue/config/table_reader.h"
 #include "imbue/env/registry.h"
+#include "imbue/io/files.h"
 
 namespace imbue {
 namespace {
@@ -394,12 +396,13 @@ bool ConfigNamesKey(const std::string& toml_text, const std::string& dotted_key)
 }
 
 StatusOr<RunConfig> LoadRunConfig(const std::string& path, const std::vector<ConfigOverride>& overrides) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return Status::Error(fmt::format("{}: cannot open config file", path));
-  std::stringstream text;
-  text << file.rdbuf();
-  if (file.bad()) return Status::Error(fmt::format("{}: cannot read config file", path));
-  return ParseRunConfig(text.str(), path, overrides);
+  if (std::filesystem::is_directory(path)) {
+    return Status::Error(fmt::format(
+        "{}: is a directory, not a config file (to continue the run it holds: 'imbue train --resume {}')", path, path));
+  }
+  const StatusOr<std::string> text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  return ParseRunConfig(*text, path, overrides);
 }
 
 std::string RunConfigToToml(const RunConfig& config) {

@@ -150,12 +150,10 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
   return WriteSummary(config, dir, trainer, log);
 }
 
-// Old temporary files are the torn writes of a killed run: never valid, never needed.
+// Old temporary files are the torn writes of a killed run: never valid, never
+// needed. Called with the directory's lock held, so no live process writes one.
 void RemoveTemporaryFiles(const fs::path& dir) {
-  std::error_code ec;
-  for (const char* name : {"checkpoint.bin.tmp", "metrics.csv.tmp", "summary.json.tmp", "config.toml.tmp"}) {
-    fs::remove(dir / name, ec);
-  }
+  RemoveStaleTemporaryFiles(dir.string(), {"checkpoint.bin", "metrics.csv", "summary.json", "config.toml"});
 }
 
 }  // namespace
@@ -186,23 +184,46 @@ std::string MetricsRow(const IterationMetrics& m) {
   return row;
 }
 
-StatusOr<TrainOutcome> TrainToDirectory(const RunConfig& config, const std::string& run_dir,
-                                        const TrainOptions& options) {
+namespace {
+
+// The files a run directory holds besides its config: what a new run into the
+// directory replaces, and so what it refuses to replace without --force.
+constexpr const char* kRunResultFiles[] = {"checkpoint.bin", "metrics.csv", "summary.json", "evaluation.json",
+                                           "trajectories.jsonl"};
+
+Status AlreadyHoldsARun(const std::string& run_dir, const char* file) {
+  return Status::Error(fmt::format(
+      "{}: already holds a run ({}); continue it with 'imbue train --resume {}', choose another --out, or pass "
+      "--force to start over (which deletes that run's files)",
+      run_dir, file, run_dir));
+}
+
+// TrainToDirectory once the directory exists and this process holds its lock.
+StatusOr<TrainOutcome> TrainToLockedDirectory(const RunConfig& config, const std::string& run_dir,
+                                              const TrainOptions& options) {
   const fs::path dir(run_dir);
   std::error_code ec;
-  if (fs::exists(dir / "checkpoint.bin") && !options.overwrite) {
-    return Status::Error(fmt::format(
-        "{}: already holds a run (checkpoint.bin); continue it with 'imbue train --resume {}', choose another "
-        "--out, or pass --force to start over",
-        run_dir, run_dir));
+  const std::string config_toml = RunConfigToToml(config);
+  if (!options.overwrite) {
+    // Any one result file is a run's: its networks, its log, or an evaluation
+    // of it. A config.toml is a run's too unless it is this very config.
+    for (const char* name : kRunResultFiles) {
+      if (fs::exists(dir / name)) return AlreadyHoldsARun(run_dir, name);
+    }
+    const fs::path config_path = dir / "config.toml";
+    if (fs::exists(config_path)) {
+      const StatusOr<std::string> existing = ReadFile(config_path.string());
+      if (!existing.ok() || *existing != config_toml) return AlreadyHoldsARun(run_dir, "config.toml");
+    }
   }
-  fs::create_directories(dir, ec);
-  if (ec) return Status::Error(fmt::format("{}: cannot create run directory: {}", run_dir, ec.message()));
   RemoveTemporaryFiles(dir);
-  // Starting over: the older run's files must not be mistaken for this one's.
-  fs::remove(dir / "summary.json", ec);
-  fs::remove(dir / "checkpoint.bin", ec);
-  IMBUE_RETURN_IF_ERROR(WriteFileAtomically((dir / "config.toml").string(), RunConfigToToml(config)));
+  // Starting over: the older run's files must not be mistaken for this one's,
+  // least of all its evaluation beside the new run's networks.
+  for (const char* name : kRunResultFiles) {
+    fs::remove(dir / name, ec);
+    if (ec) return Status::Error(fmt::format("{}: cannot remove: {}", (dir / name).string(), ec.message()));
+  }
+  IMBUE_RETURN_IF_ERROR(WriteFileAtomically((dir / "config.toml").string(), config_toml));
   Trainer trainer(config);
   RunLog log;
   log.metrics_csv = MetricsHeader(config.env_spec()) + "\n";
@@ -210,6 +231,19 @@ StatusOr<TrainOutcome> TrainToDirectory(const RunConfig& config, const std::stri
   TrainOutcome outcome;
   IMBUE_RETURN_IF_ERROR(TrainLoop(config, dir, trainer, log, options, outcome));
   return outcome;
+}
+
+}  // namespace
+
+StatusOr<TrainOutcome> TrainToDirectory(const RunConfig& config, const std::string& run_dir,
+                                        const TrainOptions& options) {
+  std::error_code ec;
+  fs::create_directories(run_dir, ec);
+  if (ec) return Status::Error(fmt::format("{}: cannot create run directory: {}", run_dir, ec.message()));
+  // Taken before anything is looked at: two processes must not both find the directory free.
+  const StatusOr<std::unique_ptr<RunDirectoryLock>> lock = RunDirectoryLock::Acquire(run_dir);
+  if (!lock.ok()) return lock.status();
+  return TrainToLockedDirectory(config, run_dir, options);
 }
 
 namespace {
@@ -220,6 +254,17 @@ namespace {
 std::vector<ConfigOverride> DefaultsOfEarlierBinaries(const std::string& toml_text) {
   if (ConfigNamesKey(toml_text, "train.matmul")) return {};
   return {{"train.matmul", "\"eigen\""}};
+}
+
+// Writes config_path from the CONF section of the checkpoint, as this binary
+// prints it, so that the comparison resume makes of the two holds.
+Status RestoreConfigFromCheckpoint(const std::string& checkpoint_path, const std::string& config_path) {
+  Checkpoint checkpoint;
+  IMBUE_RETURN_IF_ERROR(LoadCheckpoint(checkpoint_path, &checkpoint));
+  const StatusOr<RunConfig> trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)",
+                                                     DefaultsOfEarlierBinaries(checkpoint.config_toml));
+  if (!trained.ok()) return trained.status();
+  return WriteFileAtomically(config_path, RunConfigToToml(*trained));
 }
 
 }  // namespace
@@ -241,19 +286,29 @@ StatusOr<RunConfig> LoadRunDirectoryConfig(const std::string& run_dir) {
 StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options) {
   const fs::path dir(run_dir);
   const std::string config_path = (dir / "config.toml").string();
-  if (!fs::is_directory(dir) || !fs::exists(config_path)) {
+  const std::string checkpoint_path = (dir / "checkpoint.bin").string();
+  if (!fs::is_directory(dir) || (!fs::exists(config_path) && !fs::exists(checkpoint_path))) {
     return Status::Error(fmt::format(
-        "{}: nothing to resume: no run directory with a config.toml (start it with 'imbue train')", run_dir));
+        "{}: nothing to resume: no run directory with a config.toml or a checkpoint.bin (start it with 'imbue "
+        "train')",
+        run_dir));
+  }
+  // Held until the resumed run ends: a second resume of the directory is refused.
+  const StatusOr<std::unique_ptr<RunDirectoryLock>> lock = RunDirectoryLock::Acquire(run_dir);
+  if (!lock.ok()) return lock.status();
+  if (!fs::exists(config_path)) {
+    // The checkpoint carries the config it was trained with: a deleted
+    // config.toml is written back from it, and the run goes on.
+    IMBUE_RETURN_IF_ERROR(RestoreConfigFromCheckpoint(checkpoint_path, config_path));
   }
   StatusOr<RunConfig> loaded = LoadRunDirectoryConfig(run_dir);
   if (!loaded.ok()) return loaded.status();
   const RunConfig& config = *loaded;
-  const std::string checkpoint_path = (dir / "checkpoint.bin").string();
   if (!fs::exists(checkpoint_path)) {
     // Stopped before its first checkpoint: the same run from the start is the same run.
     TrainOptions fresh = options;
     fresh.overwrite = true;
-    return TrainToDirectory(config, run_dir, fresh);
+    return TrainToLockedDirectory(config, run_dir, fresh);
   }
   Checkpoint checkpoint;
   IMBUE_RETURN_IF_ERROR(LoadCheckpoint(checkpoint_path, &checkpoint));

@@ -3,8 +3,10 @@
 // the target, fsync of the directory. A crash at any moment leaves either the
 // old file or the new one, never a torn one.
 
+#include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "imbue/core/status.h"
 
@@ -12,6 +14,33 @@ namespace imbue {
 
 // On failure the Status names the file; no temporary file is left behind.
 Status WriteFileAtomically(const std::string& path, std::string_view contents);
+
+// The temporary file WriteFileAtomically writes path through: path.tmp.PID, so
+// that two processes never write the same one.
+std::string TemporaryPath(const std::string& path);
+
+// Removes the temporary files of earlier processes beside each of names in dir
+// (NAME.tmp, as binaries before the pid was named wrote, and NAME.tmp.PID).
+// Only safe while holding dir's RunDirectoryLock: then none is being written.
+void RemoveStaleTemporaryFiles(const std::string& dir, const std::vector<std::string>& names);
+
+// A run directory is written by one process at a time: an exclusive flock(2) on
+// DIR/lock, held while the object lives. The kernel drops the lock when the
+// process dies, however it dies, so a killed run never leaves it stuck. The
+// holder's pid is written into the file for the refusal to name; it is emptied
+// on release, so that a command that changed nothing leaves the file as it was.
+class RunDirectoryLock {
+ public:
+  // The lock, or an error naming the directory and the holder's pid.
+  static StatusOr<std::unique_ptr<RunDirectoryLock>> Acquire(const std::string& dir);
+  ~RunDirectoryLock();
+  RunDirectoryLock(const RunDirectoryLock&) = delete;
+  RunDirectoryLock& operator=(const RunDirectoryLock&) = delete;
+
+ private:
+  explicit RunDirectoryLock(int fd) : fd_(fd) {}
+  int fd_;
+};
 
 // A whole file, or a Status naming the file.
 StatusOr<std::string> ReadFile(const std::string& path);
