@@ -525,7 +525,8 @@ TEST_F(CliTrained, CheckpointOfAnotherArchitectureIsRejected) {
   WriteAll(copy + "/config.toml", config);
   const CliResult r = RunCli({"eval", copy, "--episodes", "3"}, *dir_);
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("architecture"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(copy + "/config.toml: not the config"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("hidden_width = 17"), std::string::npos) << r.err;
 }
 
 }  // namespace

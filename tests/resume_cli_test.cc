@@ -43,6 +43,7 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using imbue::testing::CliResult;
 using imbue::testing::DataRows;
+using imbue::testing::OnGrids;
 using imbue::testing::DirectorySnapshot;
 using imbue::testing::ReadAll;
 using imbue::testing::RunCli;
@@ -185,6 +186,73 @@ TEST_F(ResumeCli, ADamagedRunExitsTwoNamingTheFileAndProblemAndTouchesNothing) {
     EXPECT_NE(r.err.find((run / damage.file).string()), std::string::npos) << r.err;
     for (const std::string& part : damage.expected) {
       EXPECT_NE(r.err.find(part), std::string::npos) << "'" << part << "' not in: " << r.err;
+    }
+    EXPECT_EQ(Snapshot(run), before) << "the run directory changed";
+  }
+}
+
+// A checkpoint rewritten with a valid checksum around a state no training
+// could have reached.
+std::function<void(const fs::path&)> RewriteState(std::function<void(TrainerState&)> damage) {
+  return [damage = std::move(damage)](const fs::path& run) {
+    const std::string path = (run / "checkpoint.bin").string();
+    Checkpoint checkpoint = LoadOrFail(path);
+    damage(checkpoint.trainer);
+    WriteAll(path, SerializeCheckpoint(checkpoint));
+  };
+}
+
+std::function<void(const fs::path&)> EditConfig(const std::string& from, const std::string& to) {
+  return [from, to](const fs::path& run) {
+    const std::string path = (run / "config.toml").string();
+    WriteAll(path, Replace(ReadAll(path), from, to));
+  };
+}
+
+// eval, plot and inspect read a run as resume does: an edited config.toml or
+// an impossible state behind a valid checksum is refused by each, naming the
+// file that disagrees, and nothing in the directory changes.
+TEST_F(ResumeCli, EvalPlotAndInspectRefuseWhatResumeRefuses) {
+  const std::vector<Damage> damages = {
+      {"prior edited", EditConfig("prior = [0.0, 0.6, 0.4]", "prior = [0.0, 0.4, 0.6]"), {"not the config", "prior"},
+       "config.toml"},
+      {"grid size edited", EditConfig("width = 6", "width = 7"), {"not the config", "width = 7"}, "config.toml"},
+      {"seed edited", EditConfig("seed = ", "seed = 1"), {"not the config", "seed = 1"}, "config.toml"},
+      {"heading 7", RewriteState(OnGrids([](GridState& env, GridState&) { env.poses[0].heading = 7; })),
+       {"agent 0", "heading"}, "checkpoint.bin"},
+      {"a step count past max_steps",
+       RewriteState(OnGrids([](GridState& env, GridState&) { env.step_count = 1000000; })), {"step count"},
+       "checkpoint.bin"},
+      {"a NaN optimizer moment",
+       RewriteState([](TrainerState& s) { s.optimizers[0].first_moment(0) = std::nanf(""); }), {"optimizer"},
+       "checkpoint.bin"},
+      {"an all-zero generator", RewriteState([](TrainerState& s) { s.noise_rng = RngState{}; }), {"all zeros"},
+       "checkpoint.bin"},
+  };
+  TempDir dir;
+  int index = 0;
+  for (const Damage& damage : damages) {
+    SCOPED_TRACE(damage.label);
+    const fs::path run = Copy(dir, "run" + std::to_string(index++));
+    damage.apply(run);
+    const DirectorySnapshot before = Snapshot(run);
+    for (const std::vector<std::string>& args :
+         {std::vector<std::string>{"train", "--resume", run.string(), "-q"},
+          std::vector<std::string>{"eval", run.string(), "--episodes", "3"},
+          std::vector<std::string>{"plot", run.string()},
+          std::vector<std::string>{"inspect", run.string()}}) {
+      SCOPED_TRACE(args[0]);
+      const CliResult r = RunCli(args, dir);
+      EXPECT_EQ(r.exit_code, 2) << r.err;
+      EXPECT_NE(r.err.find((run / damage.file).string()), std::string::npos) << r.err;
+      for (const std::string& part : damage.expected) {
+        EXPECT_NE(r.err.find(part), std::string::npos) << "'" << part << "' not in: " << r.err;
+      }
+    }
+    if (damage.file == "checkpoint.bin") {
+      // Alone, the file is checked against the config it carries.
+      const CliResult alone = RunCli({"inspect", (run / "checkpoint.bin").string()}, dir);
+      EXPECT_EQ(alone.exit_code, 2) << alone.err;
     }
     EXPECT_EQ(Snapshot(run), before) << "the run directory changed";
   }

@@ -33,6 +33,7 @@ using imbue::testing::Capture;
 using imbue::testing::DataRows;
 using imbue::testing::DecodeGridStates;
 using imbue::testing::EncodeGridStates;
+using imbue::testing::OnGrids;
 using imbue::testing::DirectorySnapshot;
 using imbue::testing::ReadAll;
 using imbue::testing::SameBits;
@@ -151,15 +152,6 @@ struct Mutation {
   std::function<void(TrainerState&)> apply;
   std::vector<std::string> expected;  // Each must be in the message.
 };
-
-// A mutation of the grid states that s.environments codes: f(training, testing).
-std::function<void(TrainerState&)> OnGrids(std::function<void(GridState& env, GridState& test_env)> f) {
-  return [f = std::move(f)](TrainerState& s) {
-    auto [env, test_env] = DecodeGridStates(s);
-    f(env, test_env);
-    EncodeGridStates(s, env, test_env);
-  };
-}
 
 TEST(RestoreState, RefusesEachInconsistentPartNamingItAndChangesNothing) {
   const RunConfig config = SmallPreset("paper-dual.toml", {{"train.agent_threads", "1"}});

@@ -4,6 +4,7 @@
 // say where two of them first differ, and run-directory snapshots.
 
 #include <cstring>
+#include <functional>
 #include <filesystem>
 #include <map>
 #include <sstream>
@@ -234,6 +235,15 @@ inline std::string WithoutTimings(const std::string& csv) {
     out += "\n";
   }
   return out;
+}
+
+// A mutation of the grid states that s.environments codes: f(training, testing).
+inline std::function<void(TrainerState&)> OnGrids(std::function<void(GridState& env, GridState& test_env)> f) {
+  return [f = std::move(f)](TrainerState& s) {
+    auto [env, test_env] = DecodeGridStates(s);
+    f(env, test_env);
+    EncodeGridStates(s, env, test_env);
+  };
 }
 
 // Complete lines after the header.

@@ -328,10 +328,19 @@ struct InspectArgs {
 // equal contents, which is how resumed runs are compared) and its counters.
 int RunInspect(const InspectArgs& args) {
   namespace fs = std::filesystem;
-  const std::string path = fs::is_directory(args.path) ? (fs::path(args.path) / "checkpoint.bin").string() : args.path;
+  const bool run_dir = fs::is_directory(args.path);
+  const std::string path = run_dir ? (fs::path(args.path) / "checkpoint.bin").string() : args.path;
   imbue::Checkpoint checkpoint;
   const imbue::Status loaded = imbue::LoadCheckpoint(path, &checkpoint);
   if (!loaded.ok()) return Fail(loaded.message());
+  // Checked as resume and eval check it: against the run's config.toml where
+  // there is one, against its own CONF section where the file stands alone.
+  const std::string config_path = run_dir ? (fs::path(args.path) / "config.toml").string() : path + " (CONF)";
+  const imbue::StatusOr<imbue::RunConfig> config =
+      run_dir ? imbue::LoadRunDirectoryConfig(args.path) : imbue::CheckpointConfig(checkpoint, path);
+  if (!config.ok()) return Fail(config.message());
+  const auto restored = imbue::RestoreCheckedTrainer(*config, config_path, checkpoint, path);
+  if (!restored.ok()) return Fail(restored.message());
   const imbue::TrainerState& t = checkpoint.trainer;
   nlohmann::json sections = nlohmann::json::array();
   for (const imbue::CheckpointSection& s : checkpoint.sections) {
@@ -412,6 +421,15 @@ std::string FindPlotScript(const char* argv0, std::string* error) {
 // The figures are drawn by python/imbue_plot.py with Debian's matplotlib: this
 // finds it (FindPlotScript) and runs it.
 int RunPlot(const PlotArgs& args, const char* argv0) {
+  namespace fs = std::filesystem;
+  // The figures describe a run: one whose config.toml or checkpoint.bin the
+  // checks of resume and eval refuse is not drawn. (A directory with neither
+  // is left to the script, which names the files it lacks.)
+  const fs::path dir(args.run_dir);
+  if (fs::exists(dir / "config.toml") || fs::exists(dir / "checkpoint.bin")) {
+    const imbue::StatusOr<imbue::LoadedRun> run = imbue::LoadRunDirectory(args.run_dir);
+    if (!run.ok()) return Fail(run.message());
+  }
   std::string error;
   std::string script = FindPlotScript(argv0, &error);
   if (script.empty()) return Fail(error);

@@ -54,6 +54,7 @@ class PythonEnvDefinition final : public EnvDefinition {
   const EnvSpec& spec() const override { return spec_.spec; }
   std::string ToToml() const override;
   std::unique_ptr<MultiAgentEnv> Make() const override;
+  bool CanMake() const override { return attached(); }
 
   const PythonEnvSpec& python_spec() const { return spec_; }
   bool attached() const;

@@ -269,9 +269,13 @@ Status LoadCheckpoint(const std::string& path, Checkpoint* checkpoint) {
 Status LoadCheckpointModel(const std::string& path, Maddpg& maddpg) {
   Checkpoint checkpoint;
   IMBUE_RETURN_IF_ERROR(LoadCheckpoint(path, &checkpoint));
+  return RestoreCheckpointModel(checkpoint, maddpg).Prefixed(path);
+}
+
+Status RestoreCheckpointModel(const Checkpoint& checkpoint, Maddpg& maddpg) {
   std::vector<nn::Mlp*> networks = maddpg.Networks();
   const std::vector<NetworkState>& stored = checkpoint.trainer.networks;
-  IMBUE_RETURN_IF_ERROR(CheckNetworksFit(stored, networks).Prefixed(path));
+  IMBUE_RETURN_IF_ERROR(CheckNetworksFit(stored, networks));
   for (size_t k = 0; k < networks.size(); ++k) networks[k]->parameters() = stored[k].parameters;
   return OkStatus();
 }

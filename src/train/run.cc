@@ -261,8 +261,7 @@ std::vector<ConfigOverride> DefaultsOfEarlierBinaries(const std::string& toml_te
 Status RestoreConfigFromCheckpoint(const std::string& checkpoint_path, const std::string& config_path) {
   Checkpoint checkpoint;
   IMBUE_RETURN_IF_ERROR(LoadCheckpoint(checkpoint_path, &checkpoint));
-  const StatusOr<RunConfig> trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)",
-                                                     DefaultsOfEarlierBinaries(checkpoint.config_toml));
+  const StatusOr<RunConfig> trained = CheckpointConfig(checkpoint, checkpoint_path);
   if (!trained.ok()) return trained.status();
   return WriteFileAtomically(config_path, RunConfigToToml(*trained));
 }
@@ -312,30 +311,10 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   }
   Checkpoint checkpoint;
   IMBUE_RETURN_IF_ERROR(LoadCheckpoint(checkpoint_path, &checkpoint));
-  // Both sides as this binary prints them: a checkpoint written before a key
-  // existed holds that key's default, which is what the run used, or for
-  // train.matmul the earlier binaries' Eigen products.
-  const StatusOr<RunConfig> trained = ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)",
-                                                     DefaultsOfEarlierBinaries(checkpoint.config_toml));
-  if (!trained.ok()) return trained.status();
-  const std::string trained_toml = RunConfigToToml(*trained);
-  const std::string config_toml = RunConfigToToml(config);
-  if (trained_toml != config_toml) {
-    return Status::Error(fmt::format(
-        "{}: config.toml is not the config {} was trained with (first difference: {}); restore it, or start a new "
-        "run",
-        config_path, checkpoint_path, FirstDifference(trained_toml, config_toml)));
-  }
-  Trainer trainer(config);
-  IMBUE_RETURN_IF_ERROR(trainer.RestoreState(checkpoint.trainer).Prefixed(checkpoint_path));
+  StatusOr<std::unique_ptr<Trainer>> restored = RestoreCheckedTrainer(config, config_path, checkpoint, checkpoint_path);
+  if (!restored.ok()) return restored.status();
+  Trainer& trainer = **restored;
   RunLog& log = checkpoint.log;
-  constexpr int64_t kMaxSessions = int64_t{1} << 40;  // Resumes are counted; far beyond any real run's.
-  if (log.train_returns.size() != static_cast<size_t>(trainer.iteration()) || log.sessions < 1 ||
-      log.sessions > kMaxSessions) {
-    return Status::Error(fmt::format("{}: its log holds {} iterations' returns and {} sessions, its trainer {} "
-                                     "iterations",
-                                     checkpoint_path, log.train_returns.size(), log.sessions, trainer.iteration()));
-  }
   TrainOutcome outcome;
   outcome.resumed_from = trainer.iteration();
   outcome.checkpoint_path = checkpoint_path;
@@ -357,14 +336,71 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   return outcome;
 }
 
+StatusOr<RunConfig> CheckpointConfig(const Checkpoint& checkpoint, const std::string& checkpoint_path) {
+  return ParseRunConfig(checkpoint.config_toml, checkpoint_path + " (CONF)",
+                        DefaultsOfEarlierBinaries(checkpoint.config_toml));
+}
+
+namespace {
+
+// Both configs compared as this binary prints them.
+Status CheckTrainedWith(const RunConfig& config, const std::string& config_path, const Checkpoint& checkpoint,
+                        const std::string& checkpoint_path) {
+  // Both sides as this binary prints them: a checkpoint written before a key
+  // existed holds that key's default, which is what the run used, or for
+  // train.matmul the earlier binaries' Eigen products.
+  const StatusOr<RunConfig> trained = CheckpointConfig(checkpoint, checkpoint_path);
+  if (!trained.ok()) return trained.status();
+  const std::string trained_toml = RunConfigToToml(*trained);
+  const std::string config_toml = RunConfigToToml(config);
+  if (trained_toml != config_toml) {
+    return Status::Error(fmt::format(
+        "{}: not the config {} was trained with (first difference: {}); restore it, or start a new run", config_path,
+        checkpoint_path, FirstDifference(trained_toml, config_toml)));
+  }
+  return OkStatus();
+}
+
+}  // namespace
+
+StatusOr<std::unique_ptr<Trainer>> RestoreCheckedTrainer(const RunConfig& config, const std::string& config_path,
+                                                         const Checkpoint& checkpoint,
+                                                         const std::string& checkpoint_path) {
+  IMBUE_RETURN_IF_ERROR(CheckTrainedWith(config, config_path, checkpoint, checkpoint_path));
+  auto trainer = std::make_unique<Trainer>(config);
+  IMBUE_RETURN_IF_ERROR(trainer->RestoreState(checkpoint.trainer).Prefixed(checkpoint_path));
+  const RunLog& log = checkpoint.log;
+  constexpr int64_t kMaxSessions = int64_t{1} << 40;  // Resumes are counted; far beyond any real run's.
+  if (log.train_returns.size() != static_cast<size_t>(trainer->iteration()) || log.sessions < 1 ||
+      log.sessions > kMaxSessions) {
+    return Status::Error(fmt::format("{}: its log holds {} iterations' returns and {} sessions, its trainer {} "
+                                     "iterations",
+                                     checkpoint_path, log.train_returns.size(), log.sessions, trainer->iteration()));
+  }
+  return trainer;
+}
+
 StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir) {
   StatusOr<RunConfig> config = LoadRunDirectoryConfig(run_dir);
   if (!config.ok()) return config.status();
+  const fs::path dir(run_dir);
+  const std::string checkpoint_path = (dir / "checkpoint.bin").string();
+  Checkpoint checkpoint;
+  IMBUE_RETURN_IF_ERROR(LoadCheckpoint(checkpoint_path, &checkpoint));
+  const std::string config_path = (dir / "config.toml").string();
+  // Read as resume reads it: a config.toml edited after training, or a state
+  // no training could have reached, is refused here too, not evaluated. A run
+  // on an environment this process cannot make (a Python one not given) has
+  // its config and model checked, which is all that can be.
+  if ((*config).env->CanMake()) {
+    IMBUE_RETURN_IF_ERROR(RestoreCheckedTrainer(*config, config_path, checkpoint, checkpoint_path).status());
+  } else {
+    IMBUE_RETURN_IF_ERROR(CheckTrainedWith(*config, config_path, checkpoint, checkpoint_path));
+  }
   LoadedRun run;
   run.config = std::move(*config);
   run.maddpg = MakeModel(run.config);
-  const std::string checkpoint_path = (fs::path(run_dir) / "checkpoint.bin").string();
-  IMBUE_RETURN_IF_ERROR(LoadCheckpointModel(checkpoint_path, *run.maddpg));
+  IMBUE_RETURN_IF_ERROR(RestoreCheckpointModel(checkpoint, *run.maddpg).Prefixed(checkpoint_path));
   return run;
 }
 

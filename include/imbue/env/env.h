@@ -132,6 +132,10 @@ class EnvDefinition {
   virtual std::string ToToml() const = 0;
   // A new environment in its initial state (Reset(0) done).
   virtual std::unique_ptr<MultiAgentEnv> Make() const = 0;
+  // Whether Make works in this process: false for an environment that lives
+  // outside imbue (a Python one) while it is not given, when only the model of
+  // a run trained on it can be read and checked.
+  virtual bool CanMake() const { return true; }
   // Evaluation hooks; nullptr where the environment has none.
   virtual std::unique_ptr<EpisodeAnalyzer> MakeAnalyzer(const AnalysisContext&) const { return nullptr; }
   // A strong hand-made baseline policy; empty where the environment has none.

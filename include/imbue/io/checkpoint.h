@@ -70,5 +70,7 @@ Status LoadCheckpoint(const std::string& path, Checkpoint* checkpoint);
 // For evaluation: the networks of the checkpoint at path, checked against
 // maddpg's architecture before any parameter is copied.
 Status LoadCheckpointModel(const std::string& path, Maddpg& maddpg);
+// The same from a checkpoint already read.
+Status RestoreCheckpointModel(const Checkpoint& checkpoint, Maddpg& maddpg);
 
 }  // namespace imbue

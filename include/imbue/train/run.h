@@ -18,6 +18,7 @@
 #include "imbue/algo/maddpg.h"
 #include "imbue/config/config.h"
 #include "imbue/core/status.h"
+#include "imbue/io/checkpoint.h"
 #include "imbue/train/trainer.h"
 
 namespace imbue {
@@ -66,12 +67,27 @@ StatusOr<TrainOutcome> TrainToDirectory(const RunConfig& config, const std::stri
 StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const TrainOptions& options = {});
 
 // A trained run read back: its config and its model, which computes with the
-// run's own kernel and threads (train.matmul, train.threads).
+// run's own kernel and threads (train.matmul, train.threads). Checked as
+// RestoreCheckedTrainer checks it.
 struct LoadedRun {
   RunConfig config;
   std::unique_ptr<Maddpg> maddpg;
 };
 StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir);
+
+// The config a checkpoint's CONF section holds, as LoadRunDirectoryConfig reads
+// a config.toml. Errors name checkpoint_path.
+StatusOr<RunConfig> CheckpointConfig(const Checkpoint& checkpoint, const std::string& checkpoint_path);
+
+// What every reader of a run checks before it trusts one, the same for resume,
+// eval, plot and inspect: the checkpoint was trained with config (read from
+// config_path, which the error names when they differ), its whole state fits
+// that config (Trainer::RestoreState: networks, optimizer moments, replay,
+// generators, environments), and its log fits its trainer. The trainer in that
+// state.
+StatusOr<std::unique_ptr<Trainer>> RestoreCheckedTrainer(const RunConfig& config, const std::string& config_path,
+                                                         const Checkpoint& checkpoint,
+                                                         const std::string& checkpoint_path);
 
 // The config a run directory's config.toml describes, read as this binary
 // reads it, with the defaults earlier binaries ran with for keys they lacked.
