@@ -205,6 +205,28 @@ TEST(Checkpoint, AStateBeforeTheFirstIterationRoundTrips) {
   }
 }
 
+// Every limit of the reader is one the config reader enforces first: the
+// largest agent count a config accepts writes a checkpoint that reads back
+// and restores (4 networks per agent, the reader's most).
+TEST(Checkpoint, TheLargestAcceptedAgentCountRoundTrips) {
+  std::string text = "[env]\nkind = \"grid\"\nobservation = \"heading\"\n";
+  for (int i = 0; i < kMaxConfigAgents; ++i) text += "[[agents]]\nprior = [0.2, 0.4, 0.4]\n";
+  text += "[algo]\nhidden_width = 1\nhidden_layers = 1\nbatch_size = 1\n[replay]\ncapacity = 2\n";
+  text += "[train]\niterations = 1\nsteps_per_iteration = 1\n";
+  const StatusOr<RunConfig> config = ParseRunConfig(text, "largest.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  ASSERT_EQ(config->num_agents(), kMaxConfigAgents);
+  const Checkpoint original = MakeCheckpoint(*config, 0);
+  ASSERT_EQ(original.trainer.networks.size(), 4u * kMaxConfigAgents);
+  const std::string bytes = SerializeCheckpoint(original);
+  Checkpoint parsed;
+  const Status parse = ParseCheckpoint(bytes, &parsed);
+  ASSERT_TRUE(parse.ok()) << parse.message();
+  Trainer fresh(*config);
+  const Status restore = fresh.RestoreState(parsed.trainer);
+  EXPECT_TRUE(restore.ok()) << restore.message();
+}
+
 TEST(Checkpoint, TruncationAtEveryByteIsRejectedNamingIt) {
   const std::string& bytes = TinyBytes();
   int cases = 0;

@@ -4,8 +4,10 @@
 #include <filesystem>
 #include <limits>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "imbue/algo/exploration.h"
 #include "imbue/config/config.h"
 #include "imbue/nn/adam.h"
 #include "imbue/train/run.h"
@@ -92,6 +94,37 @@ TEST(GradientClip, CapsTheNormAndLeavesShortGradientsAlone) {
   EXPECT_EQ(h(0), 0.3);
   nn::ClipGradientNorm(g, 0.0);  // Disabled.
   EXPECT_NEAR(g.norm(), 1.0, 1e-12);
+}
+
+// No checkpoint is ever written that the binary then refuses: configs at the
+// edges of what the reader accepts (the coldest Gumbel temperature, the
+// smallest KL floor, learning rates and reward scales that blow the networks
+// up) train with a checkpoint every iteration, and whatever checkpoint each
+// leaves, however the run ended, loads for eval and resumes to an end or a
+// named divergence, never a refusal to read.
+TEST(DivergenceGuard, EveryCheckpointWrittenReadsBack) {
+  const std::vector<std::vector<ConfigOverride>> edges = {
+      {{"explore.kind", "\"gumbel\""}, {"explore.temperature", fmt::format("{:.17g}", MinGumbelTemperature() * 1.01)}},
+      {{"algo.regularizer", "\"per_state_kl\""}, {"algo.kl_floor", "1e-37"}},
+      {{"algo.actor_lr", "1e6"}, {"algo.critic_lr", "1e6"}},
+      {{"algo.reward_scale", "1e6"}, {"algo.critic_lr", "10"}},
+      {{"explore.kind", "\"gaussian\""}, {"explore.sigma_start", "100"}, {"explore.sigma_end", "100"}},
+  };
+  TempDir dir;
+  int index = 0;
+  for (std::vector<ConfigOverride> edge : edges) {
+    edge.insert(edge.end(), {{"train.iterations", "6"}, {"train.checkpoint_interval", "1"}});
+    const RunConfig config = SingleAgent(edge);
+    const std::string run_dir = dir / ("run" + std::to_string(index++));
+    SCOPED_TRACE(RunConfigToToml(config));
+    const StatusOr<TrainOutcome> trained = TrainToDirectory(config, run_dir, TrainOptions{});
+    if (!trained.ok()) EXPECT_NE(trained.message().find("diverged"), std::string::npos) << trained.message();
+    if (!std::filesystem::exists(std::filesystem::path(run_dir) / "checkpoint.bin")) continue;
+    const StatusOr<LoadedRun> loaded = LoadRunDirectory(run_dir);
+    EXPECT_TRUE(loaded.ok()) << loaded.message();
+    const StatusOr<TrainOutcome> resumed = ResumeRunDirectory(run_dir, TrainOptions{});
+    if (!resumed.ok()) EXPECT_NE(resumed.message().find("diverged"), std::string::npos) << resumed.message();
+  }
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #define XXH_INLINE_ALL
 #include <xxhash.h>
 
+#include "imbue/config/config.h"
 #include "imbue/io/coding.h"
 #include "imbue/io/files.h"
 
@@ -22,8 +23,9 @@ constexpr size_t kHashBytes = sizeof(uint64_t);
 
 bool ParseNetworks(ByteReader& r, std::vector<NetworkState>* networks) {
   const uint32_t count = r.Get<uint32_t>("the network count");
-  // Each network needs at least its five shape fields and a vector count.
-  constexpr uint32_t kMaxNetworks = 4096;
+  // Four per agent (actor, critic, their targets): the most agents a config
+  // accepts is what bounds it, so every checkpoint a config trains reads back.
+  constexpr uint32_t kMaxNetworks = 4 * kMaxConfigAgents;
   if (count > kMaxNetworks) {
     r.Fail(fmt::format("declares {} networks (at most {})", count, kMaxNetworks));
     return false;

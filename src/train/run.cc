@@ -99,6 +99,17 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
     checkpoint.config_toml = config_toml;
     trainer.CaptureState(&checkpoint.trainer);
     checkpoint.log = log;
+    // Never a checkpoint that resume or eval would then refuse: the older one
+    // stays, and the run ends saying why.
+    const Status readable = trainer.CheckState(checkpoint.trainer);
+    if (!readable.ok()) {
+      return Status::Error(fmt::format(
+          "{}: not written at iteration {}: the training state would not read back ({}); {}", checkpoint_path,
+          trainer.iteration(), readable.message(),
+          last_checkpoint > 0 || had_checkpoint
+              ? fmt::format("the last good checkpoint is iteration {}'s", last_checkpoint)
+              : std::string("no earlier checkpoint was written")));
+    }
     IMBUE_RETURN_IF_ERROR(SaveCheckpoint(checkpoint_path, checkpoint));
     last_checkpoint = trainer.iteration();
     return OkStatus();

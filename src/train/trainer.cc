@@ -205,9 +205,10 @@ void Trainer::CaptureState(TrainerState* state) const {
   state->episode_returns = episode_returns_;
 }
 
-Status Trainer::RestoreState(const TrainerState& state) {
+StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state) const {
   const int n = config_.num_agents();
-  std::vector<nn::Mlp*> networks = maddpg_->Networks();
+  const std::vector<nn::Mlp*> networks = maddpg_->Networks();
+  const ReplayState& replay = state.replay;
   IMBUE_RETURN_IF_ERROR(CheckNetworksFit(state.networks, networks));
   if (state.optimizers.size() != 2 * static_cast<size_t>(n)) {
     return Status::Error(fmt::format("holds {} optimizers, the config describes {}", state.optimizers.size(), 2 * n));
@@ -231,7 +232,6 @@ Status Trainer::RestoreState(const TrainerState& state) {
                            adam.step, max_updates));
     }
   }
-  const ReplayState& replay = state.replay;
   if (replay.capacity != replay_.capacity() || replay.size < 0 || replay.size > replay.capacity || replay.next < 0 ||
       replay.next >= replay.capacity || (replay.size < replay.capacity && replay.next != replay.size)) {
     return Status::Error(fmt::format("replay buffer: capacity {}, size {}, next slot {} do not fit replay.capacity = {}",
@@ -273,16 +273,27 @@ Status Trainer::RestoreState(const TrainerState& state) {
                                      state.env_kind, kind));
   }
   // Loaded into fresh environments, so that a failure leaves the trainer's own untouched.
-  std::unique_ptr<MultiAgentEnv> env = config_.env->Make(), test_env = config_.env->Make();
+  CheckedParts parts{config_.env->Make(), config_.env->Make(), noise_rng_, sample_rng_};
+  MultiAgentEnv* env = parts.env.get();
+  MultiAgentEnv* test_env = parts.test_env.get();
   ByteReader environments(state.environments, state.environments_offset, "section ENVS");
   IMBUE_RETURN_IF_ERROR(env->Load(environments).Prefixed("training environment"));
   IMBUE_RETURN_IF_ERROR(test_env->Load(environments).Prefixed("testing environment"));
   IMBUE_RETURN_IF_ERROR(environments.Finish().Prefixed("environments"));
-  Rng noise = noise_rng_, sample = sample_rng_;
-  if (!noise.set_state(state.noise_rng) || !sample.set_state(state.sample_rng)) {
+  if (!parts.noise.set_state(state.noise_rng) || !parts.sample.set_state(state.sample_rng)) {
     return Status::Error("an exploration or sampling generator's state is all zeros or holds a non-finite pending normal");
   }
+  return parts;
+}
 
+Status Trainer::CheckState(const TrainerState& state) const { return CheckedState(state).status(); }
+
+Status Trainer::RestoreState(const TrainerState& state) {
+  StatusOr<CheckedParts> checked = CheckedState(state);
+  if (!checked.ok()) return checked.status();
+  const int n = config_.num_agents();
+  std::vector<nn::Mlp*> networks = maddpg_->Networks();
+  const ReplayState& replay = state.replay;
   // Everything checked: apply.
   for (size_t k = 0; k < networks.size(); ++k) networks[k]->parameters() = state.networks[k].parameters;
   for (int i = 0; i < n; ++i) {
@@ -301,10 +312,10 @@ Status Trainer::RestoreState(const TrainerState& state) {
   replay_.next_observations().leftCols(replay.size) = replay.next_observations;
   replay_.next_arrived().leftCols(replay.size) = replay.next_arrived;
   replay_.RestorePosition(replay.size, replay.next);
-  env_ = std::move(env);
-  test_env_ = std::move(test_env);
-  noise_rng_ = noise;
-  sample_rng_ = sample;
+  env_ = std::move(checked->env);
+  test_env_ = std::move(checked->test_env);
+  noise_rng_ = checked->noise;
+  sample_rng_ = checked->sample;
   iteration_ = static_cast<int>(state.iteration);
   env_steps_ = state.env_steps;
   episodes_ = state.episodes;

@@ -73,6 +73,10 @@ class Trainer {
   // anything; on failure the trainer is unchanged and the Status names the
   // part that is wrong.
   Status RestoreState(const TrainerState& state);
+  // RestoreState's checks alone: what a checkpoint of state would be refused
+  // for when read back. Checked before one is written, so that none is ever
+  // written that this binary then refuses.
+  Status CheckState(const TrainerState& state) const;
 
   int iteration() const { return iteration_; }
   int64_t env_steps() const { return env_steps_; }
@@ -86,6 +90,12 @@ class Trainer {
   RunConfig config_;
   std::unique_ptr<MultiAgentEnv> env_;
   std::unique_ptr<MultiAgentEnv> test_env_;
+  // What RestoreState applies once CheckedState has checked it.
+  struct CheckedParts {
+    std::unique_ptr<MultiAgentEnv> env, test_env;
+    Rng noise, sample;
+  };
+  StatusOr<CheckedParts> CheckedState(const TrainerState& state) const;
   std::unique_ptr<Maddpg> maddpg_;
   ReplayBuffer replay_;
   Rng noise_rng_;
