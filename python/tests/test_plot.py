@@ -306,8 +306,12 @@ def loaded_run(run_dir):
     return imbue_plot.load_run(imbue_plot.parse_arguments([run_dir]))
 
 
-def run_plot(*args):
-    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True, timeout=300)
+def run_plot(*args, timeout=300):
+    return subprocess.run([sys.executable, SCRIPT, *args], capture_output=True, text=True, timeout=timeout)
+
+
+# A guard, not a speed measurement: bad input must be refused before any drawing, so it never takes this long.
+BAD_INPUT_TIMEOUT = 30
 
 
 class TempDirTestCase(unittest.TestCase):
@@ -643,7 +647,7 @@ class BadInputTestCase(TempDirTestCase):
         self.replace_file(name, "\n".join(lines) + "\n")
 
     def assertBadInput(self, file_name, *fragments):
-        result = run_plot(self.run_dir)
+        result = run_plot(self.run_dir, timeout=BAD_INPUT_TIMEOUT)
         self.assertEqual(result.returncode, 2, f"stdout:\n{result.stdout}\nstderr:\n{result.stderr}")
         self.assertIn(file_name, result.stderr)
         for fragment in fragments:
@@ -836,6 +840,286 @@ class MalformedSpreadRunTest(BadInputTestCase):
         self.edit_json("evaluation.json", lambda e: e.update(env="portfolio"))
         self.edit_json("summary.json", lambda s: s.update(env="portfolio"))
         self.assertBadInput("trajectories.jsonl", "evaluation.json", "same run")
+
+
+# ---------------------------------------------------------------------------
+# Hostile inputs: what no imbue run writes, but a file can hold. Each is refused before any drawing, with one
+# message naming the file, exit 2, and no traceback, whatever the value's size or depth.
+
+DEEP = 100000  # far deeper than Python's recursion limit
+LONG_INTEGER = "9" * 5000  # longer than Python's int-string conversion limit (4300 digits)
+
+
+def nested_list(depth):
+    return "[" * depth + "]" * depth
+
+
+class HostileGridInputTest(BadInputTestCase):
+    def setUp(self):
+        super().setUp()
+        self.run_dir = write_run(os.path.join(self.temp, "run"), SINGLE_EPISODES)
+
+    def replace_episode(self, index, edit):
+        broken = json.loads(json.dumps(SINGLE_EPISODES[index]))
+        edit(broken)
+        self.replace_line("trajectories.jsonl", index, json.dumps(broken))
+
+    def replace_evaluation(self, edit):
+        evaluation = evaluation_json(SINGLE_EPISODES)
+        edit(evaluation)
+        self.replace_file("evaluation.json", json.dumps(evaluation))
+
+    def test_deeply_nested_trajectory_line(self):
+        self.replace_line("trajectories.jsonl", 1, nested_list(DEEP))
+        self.assertBadInput("trajectories.jsonl", "line 2", "nested")
+
+    def test_deeply_nested_value_in_a_trajectory(self):
+        line = json.dumps(SINGLE_EPISODES[0]).replace('"episode": 0', '"episode": ' + nested_list(DEEP), 1)
+        self.replace_line("trajectories.jsonl", 0, line)
+        self.assertBadInput("trajectories.jsonl", "line 1", "nested")
+
+    def test_deeply_nested_evaluation(self):
+        self.replace_file("evaluation.json", '{"episodes": ' + nested_list(DEEP) + "}")
+        self.assertBadInput("evaluation.json", "nested")
+
+    def test_deeply_nested_summary(self):
+        self.replace_file("summary.json", nested_list(DEEP))
+        self.assertBadInput("summary.json", "nested")
+
+    def test_nested_just_below_the_parser_limit(self):
+        # Parsed, but a message that printed the value whole would recurse again.
+        self.replace_evaluation(lambda e: e.update(episodes=json.loads(nested_list(500))))
+        self.assertBadInput("evaluation.json", "episodes")
+
+    def test_integer_too_long_in_a_trajectory(self):
+        line = json.dumps(SINGLE_EPISODES[2]).replace('"episode": 2', '"episode": ' + LONG_INTEGER, 1)
+        self.replace_line("trajectories.jsonl", 2, line)
+        self.assertBadInput("trajectories.jsonl", "line 3", "4300")
+
+    def test_integer_too_long_in_the_evaluation(self):
+        self.replace_file("evaluation.json", '{"episodes": ' + LONG_INTEGER + ', "agents": []}')
+        self.assertBadInput("evaluation.json", "4300")
+
+    def test_integer_too_long_in_the_summary(self):
+        self.replace_file("summary.json", '{"seed": ' + LONG_INTEGER + "}")
+        self.assertBadInput("summary.json", "4300")
+
+    def test_integer_beyond_any_float(self):
+        self.replace_evaluation(lambda e: e["agents"][0].update(mean_policy_kl=10 ** 400))
+        self.assertBadInput("evaluation.json", "agents[0].mean_policy_kl", "finite")
+
+    def test_grid_larger_than_imbue_allows(self):
+        for grid in ([100000, 2], [2, 1025], [1, 6], [10 ** 20, 10 ** 20]):
+            with self.subTest(grid=grid):
+                self.replace_episode(0, lambda e: e.update(grid=grid))
+                self.assertBadInput("trajectories.jsonl", "line 1", "grid", "[2, 1024]")
+
+    def test_cells_outside_the_grid(self):
+        for key, cell in (("start", [6, 0]), ("destination", [0, -1]), ("positions", [10 ** 20, 0]),
+                          ("positions", [1e20, 0])):
+            with self.subTest(key=key, cell=cell):
+                def edit(e):
+                    if key == "positions":
+                        e["agents"][0]["positions"][1] = cell
+                    else:
+                        e["agents"][0][key] = cell
+                self.replace_episode(1, edit)
+                self.assertBadInput("trajectories.jsonl", "line 2", key)
+
+    def test_heading_outside_the_four(self):
+        self.replace_episode(0, lambda e: e["agents"][0]["headings"].__setitem__(2, 4))
+        self.assertBadInput("trajectories.jsonl", "line 1", "headings[2]", "[0, 3]")
+
+    def test_more_steps_than_imbue_runs(self):
+        self.replace_episode(0, lambda e: e.update(steps=1000001))
+        self.assertBadInput("trajectories.jsonl", "line 1", "steps", "1000000")
+
+    def test_episode_number_beyond_any_evaluation(self):
+        self.replace_episode(0, lambda e: e.update(episode=10 ** 30))
+        self.assertBadInput("trajectories.jsonl", "line 1", "episode")
+
+    def test_non_finite_numbers(self):
+        for text in ("NaN", "Infinity", "-Infinity", "1e999"):
+            with self.subTest(number=text):
+                line = json.dumps(dict(SINGLE_EPISODES[0], agents=[dict(SINGLE_EPISODES[0]["agents"][0],
+                                                                        prior="PRIOR")]))
+                self.replace_line("trajectories.jsonl", 0, line.replace('"PRIOR"', f"[{text}, 0.5, 0.5]"))
+                self.assertBadInput("trajectories.jsonl", "line 1", "prior[0]", "finite")
+
+    def test_probability_outside_zero_to_one(self):
+        for key, values in (("prior", [-0.5, 1.0, 0.5]), ("action_frequencies", [0.0, 1.5, 0.0])):
+            with self.subTest(key=key):
+                self.replace_evaluation(lambda e: e["agents"][0].update(**{key: values}))
+                self.assertBadInput("evaluation.json", f"agents[0].{key}", "[0, 1]")
+
+    def test_rate_outside_zero_to_one(self):
+        self.replace_evaluation(lambda e: e["agents"][0].update(success_rate=3.0))
+        self.assertBadInput("evaluation.json", "agents[0].success_rate", "[0, 1]")
+
+    def test_true_is_not_a_count(self):
+        self.replace_evaluation(lambda e: e["agents"][0].update(forbidden_actions=True))
+        self.assertBadInput("evaluation.json", "agents[0].forbidden_actions", "integer")
+
+    def test_more_agents_than_imbue_allows(self):
+        self.replace_evaluation(lambda e: e.update(agents=e["agents"] * 1025))
+        self.assertBadInput("evaluation.json", "agents", "1024")
+
+    def test_more_actions_than_imbue_allows(self):
+        self.replace_evaluation(lambda e: e.update(action_names=[f"a{k}" for k in range(17)]))
+        self.assertBadInput("evaluation.json", "action_names", "16")
+
+    def test_seed_beyond_64_bits(self):
+        self.replace_evaluation(lambda e: e.update(seed=2 ** 64))
+        self.assertBadInput("evaluation.json", "seed")
+
+    def test_strings_too_long_to_show(self):
+        huge = "x" * 1000000
+        for name, edit in (("summary.json", lambda: self.edit_json("summary.json", lambda s: s.update(name=huge))),
+                           ("evaluation.json", lambda: self.replace_evaluation(lambda e: e.update(policy=huge))),
+                           ("evaluation.json", lambda: self.replace_evaluation(
+                               lambda e: e.update(action_names=["left", huge, "right"])))):
+            with self.subTest(file=name):
+                self.run_dir = write_run(os.path.join(self.temp, f"run-{len(os.listdir(self.temp))}"),
+                                         SINGLE_EPISODES)
+                edit()
+                result = run_plot(self.run_dir, timeout=BAD_INPUT_TIMEOUT)
+                self.assertBadInput(name, "characters")
+                self.assertLess(len(result.stderr), 1000)  # the message does not repeat the string
+
+    def test_names_that_cannot_be_printed(self):
+        self.replace_evaluation(lambda e: e.update(action_names=["left", "\ud800", "right"]))
+        self.assertBadInput("evaluation.json", "action_names[1]")
+
+    def test_summary_name_that_is_not_a_string(self):
+        self.edit_json("summary.json", lambda s: s.update(name=list(range(100000))))
+        self.assertBadInput("summary.json", "name")
+
+    def test_metrics_field_beyond_the_csv_limit(self):
+        self.replace_line("metrics.csv", 2, "2,512," + "1" * 200000 + ",,0.1,0.1" + ",1" * 6)
+        self.assertBadInput("metrics.csv", "line 3")
+
+    def test_metrics_returns_that_are_not_finite(self):
+        for text in ("inf", "nan", "-1e999"):
+            with self.subTest(number=text):
+                self.replace_line("metrics.csv", 4, f"4,1024,{text},,0.1,0.1" + ",1" * 6)
+                self.assertBadInput("metrics.csv", "line 5", "train_return")
+
+    def test_metrics_iteration_beyond_any_run(self):
+        for text in (LONG_INTEGER, "100000001", "-1"):
+            with self.subTest(iteration=text[:12]):
+                self.replace_line("metrics.csv", 4, f"{text},1024,-1,,0.1,0.1" + ",1" * 6)
+                self.assertBadInput("metrics.csv", "line 5", "iteration")
+
+    def test_metrics_with_absurdly_many_columns(self):
+        header = ",".join(imbue_plot.METRICS_BASE_COLUMNS) + "".join(f",extra{k}" for k in range(100000))
+        self.replace_file("metrics.csv", header + "\n")
+        result = run_plot(self.run_dir, timeout=BAD_INPUT_TIMEOUT)
+        self.assertBadInput("metrics.csv", "line 1", "columns")
+        self.assertLess(len(result.stderr), 1000)
+
+    def test_metrics_with_a_nul_byte(self):
+        self.replace_line("metrics.csv", 2, "2,512,\0,,0.1,0.1" + ",1" * 6)
+        self.assertBadInput("metrics.csv", "line 3")
+
+
+class HostileSpreadInputTest(BadInputTestCase):
+    def setUp(self):
+        super().setUp()
+        self.run_dir = write_spread_run(os.path.join(self.temp, "run"), SPREAD_EPISODES)
+
+    def replace_episode(self, index, edit):
+        broken = json.loads(json.dumps(SPREAD_EPISODES[index]))
+        edit(broken)
+        self.replace_line("trajectories.jsonl", index, json.dumps(broken))
+
+    def test_position_far_off_the_plane(self):
+        for value in (1e20, 10 ** 20, -1e300):
+            with self.subTest(value=value):
+                self.replace_episode(0, lambda e: e["agents"][1]["positions"][4].__setitem__(1, value))
+                self.assertBadInput("trajectories.jsonl", "line 1", "agents[1].positions[4][1]")
+
+    def test_landmark_far_off_the_plane(self):
+        self.replace_episode(2, lambda e: e["landmarks"][0].__setitem__(0, 1e20))
+        self.assertBadInput("trajectories.jsonl", "line 3", "landmarks[0][0]")
+
+    def test_more_steps_than_spread_runs(self):
+        self.replace_episode(0, lambda e: e.update(steps=10001))
+        self.assertBadInput("trajectories.jsonl", "line 1", "steps", "10000")
+
+    def test_more_landmarks_than_agents_allowed(self):
+        self.replace_episode(0, lambda e: e.update(landmarks=[[0.0, 0.0]] * 1025))
+        self.assertBadInput("trajectories.jsonl", "line 1", "landmarks", "1024")
+
+    def test_distance_that_is_not_finite(self):
+        self.replace_episode(0, lambda e: e.update(final_landmark_distance=float("inf")))
+        self.assertBadInput("trajectories.jsonl", "line 1", "final_landmark_distance")
+
+
+class LargestLegalInputTest(TempDirTestCase):
+    """What imbue can write at its limits still draws: bounded figures, not one artist per cell or step."""
+
+    def test_largest_grid_with_long_paths(self):
+        side = 1024
+        episodes = [largest_grid_episode(n, side, steps=20000) for n in range(3)]
+        run_dir = os.path.join(self.temp, "large")
+        write_run(run_dir, SINGLE_EPISODES)
+        with open(os.path.join(run_dir, "trajectories.jsonl"), "w") as f:
+            f.write("".join(json.dumps(e) + "\n" for e in episodes))
+        result = run_plot(run_dir, timeout=120)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        self.assertEqual(check_figures.figure_problems(os.path.join(run_dir, "figures"), 1), [])
+
+    def test_large_grid_panel_has_bounded_artists(self):
+        side = 1024
+        episode = imbue_plot.parse_episode(json.loads(json.dumps(largest_grid_episode(0, side, steps=20000))), "test")
+        fig, ax = imbue_plot.plt.subplots()
+        imbue_plot.draw_episode(ax, episode)
+        self.assertLess(len(ax.get_children()), 200)
+        self.assertLessEqual(len(ax.get_xticks()), 30)
+        imbue_plot.plt.close(fig)
+
+
+    def test_many_agents_give_a_drawable_characterization(self):
+        # One panel per agent for 1024 agents would be an image too wide for matplotlib to render.
+        evaluation = imbue_plot.parse_evaluation(dict(evaluation_json(SINGLE_EPISODES),
+                                                      agents=evaluation_json(SINGLE_EPISODES)["agents"] * 1024),
+                                                 "evaluation.json")
+        fig = imbue_plot.characterization_figure(evaluation, {}, "many")
+        panels = [ax for ax in fig.axes if (ax.get_gid() or "").startswith("panel-characterization-")]
+        self.assertEqual(len(panels), imbue_plot.MAX_CHARACTERIZATION_PANELS)
+        self.assertIn("agents 0 to 15 of 1024", fig._suptitle.get_text())
+        self.assertLess(fig.get_figwidth() * 150, 2 ** 16)
+        self.assertLess(fig.get_figheight() * 150, 2 ** 16)
+        imbue_plot.plt.close(fig)
+
+
+def largest_grid_episode(number, side, steps):
+    """One agent sweeping rows of a side x side grid, boustrophedon: every step a new cell, so every move distinct."""
+    positions, headings, x, y, heading, actions = [], [], 0, 0, 1, []
+    for _ in range(steps):
+        if (heading == 1 and x == side - 1) or (heading == 3 and x == 0):
+            turn = L if heading == 1 else R
+            heading = (heading + (-1 if turn == L else 1)) % 4  # north, then the next row
+            y += 1
+            actions.append(turn)
+            positions.append([x, y])
+            headings.append(heading)
+            turn = L if x == side - 1 else R
+            heading = 3 if x == side - 1 else 1
+            actions.append(turn)
+            x += -1 if heading == 3 else 1
+            positions.append([x, y])
+            headings.append(heading)
+            continue
+        x += 1 if heading == 1 else -1
+        actions.append(S)
+        positions.append([x, y])
+        headings.append(heading)
+    actions, positions, headings = actions[:steps], positions[:steps], headings[:steps]
+    return {"episode": number, "grid": [side, side], "steps": steps, "terminated": False,
+            "agents": [{"prior": RIGHT_TURNS, "start": [0, 0], "start_heading": 1, "destination": [side - 1, side - 1],
+                        "actions": actions, "positions": positions, "headings": headings, "arrived": False,
+                        "return": -float(steps)}]}
 
 
 # ---------------------------------------------------------------------------
