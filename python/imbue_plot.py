@@ -63,6 +63,17 @@ DESTINATION_COLOUR = "red"
 AGENT_OFFSET = 0.16
 # How far (in cells) a move is drawn aside when the path also crosses its edge the other way.
 LANE_WIDTH = 0.08
+# The widest spread of the agents' offsets (in cells), so that many agents still sit in their cells.
+MAX_AGENT_SPREAD = 0.6
+# Bounds on what a trajectory panel draws, so that the largest legal run (a 1024 x 1024 grid, episodes of a
+# million steps, 1024 agents) draws in seconds: cell lines and a tick per cell only where they can be told
+# apart, an arrow per distinct move only while there are few (beyond, each path is one line), and the words
+# for a few agents only.
+MAX_CELL_LINES = 64
+MAX_CELL_TICKS = 24
+MAX_ARROWS_PER_PANEL = 300
+MAX_DESCRIBED_AGENTS = 4
+MAX_LEGEND_AGENTS = 8
 
 METRICS_BASE_COLUMNS = ("iteration", "env_steps", "train_return", "test_return", "rollout_seconds", "update_seconds")
 # metrics.csv's per-agent columns of the batch's mean action: agent0_mean_<action name>.
@@ -88,6 +99,32 @@ SPREAD_PANEL_COLUMNS = 3
 EVALUATION_AGENT_KEYS = ("prior", "action_frequencies", "forbidden_actions")
 # Figures an environment may not define (success), or only newer evaluations have: absent or null, not shown.
 EVALUATION_AGENT_OPTIONAL_NUMBERS = ("success_rate", "optimal_fraction", "mean_policy_kl", "mean_policy_tv")
+# Of those, the ones that are a fraction of the episodes or a total variation, so in [0, 1]; the rest only >= 0.
+EVALUATION_AGENT_FRACTIONS = ("success_rate", "optimal_fraction", "mean_policy_tv")
+
+# What imbue itself accepts, so no file it writes goes beyond (config.h, regularizer.h, grid_config.cc,
+# spread_config.cc, apps/imbue/main.cc). Anything beyond is not from an imbue run and is refused before it is
+# drawn: a grid of 100000 cells or a coordinate of 1e20 would otherwise take minutes, or all memory, to draw.
+MIN_GRID_SIDE, MAX_GRID_SIDE = 2, 1024  # env.width, env.height
+MAX_AGENTS = 1024  # kMaxConfigAgents
+MIN_ACTIONS, MAX_ACTIONS = 2, 16  # kMaxActions
+MAX_EPISODE_STEPS = 1_000_000  # env.max_steps, the longest an episode of any environment imbue ships
+MAX_SPREAD_STEPS = 10_000  # spread's max_cycles
+MAX_EPISODES = 100_000_000  # imbue eval --episodes
+MAX_ITERATIONS = 100_000_000  # train.iterations
+MAX_SEED = 2 ** 64 - 1  # imbue eval --seed
+MAX_COUNT = 2 ** 63 - 1  # counts over every step of every episode (forbidden actions): an int64 in imbue
+# The spread's agents move at most about 2 units a second (kSensitivity, kDamping), so no position of a
+# 10000-step episode is beyond a few thousand; this leaves ample room and keeps the axes drawable.
+MAX_PLANE_COORDINATE = 1e6
+# Probabilities and frequencies are written with a few significant digits: allow their rounding.
+PROBABILITY_TOLERANCE = 1e-6
+# Names (of actions, environments, policies, runs) are short words in every imbue file; a longer text is not one.
+MAX_NAME_LENGTH = 200
+# metrics.csv: the base columns, then per agent three losses and one mean per action.
+MAX_METRICS_COLUMNS = len(METRICS_BASE_COLUMNS) + MAX_AGENTS * (3 + MAX_ACTIONS)
+# An error message quotes at most this much of a bad value, so that it stays one readable line.
+MAX_QUOTED_LENGTH = 60
 
 
 class InputError(Exception):
@@ -107,6 +144,19 @@ def is_integer(value):
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def quoted(value):
+    """A short, always printable rendering of a value for an error message, whatever its size or depth."""
+    if isinstance(value, list):
+        return f"a list of {len(value)} entries"
+    if isinstance(value, dict):
+        return f"an object with {len(value)} keys"
+    if isinstance(value, str) and len(value) > MAX_QUOTED_LENGTH:
+        return f"a text of {len(value)} characters"
+    if is_integer(value) and abs(value) >= 10 ** MAX_QUOTED_LENGTH:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return json.dumps(value)  # ASCII: escapes whatever the terminal could not print
+
+
 def require_key(obj, key, where):
     if not isinstance(obj, dict):
         raise InputError(f"{where}: expected a JSON object")
@@ -115,34 +165,95 @@ def require_key(obj, key, where):
     return obj[key]
 
 
-def require_number(value, where):
+def require_number(value, where, low=-math.inf, high=math.inf):
+    """A finite float in [low, high]: JSON's NaN, Infinity and 1e999 (read as inf) are no figure imbue writes,
+    and neither is an integer too large for a float."""
     if not is_number(value):
-        raise InputError(f"{where}: expected a number, found {json.dumps(value)}")
-    return float(value)
+        raise InputError(f"{where}: expected a number, found {quoted(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        raise InputError(f"{where}: expected a finite number, found {quoted(value)}")
+    if not low <= number <= high:
+        raise InputError(f"{where}: expected a number in [{low:g}, {high:g}], found {number:g}")
+    return number
+
+
+def require_probability(value, where):
+    """A number in [0, 1], up to the rounding of the few digits it was written with."""
+    number = require_number(value, where)
+    if not -PROBABILITY_TOLERANCE <= number <= 1 + PROBABILITY_TOLERANCE:
+        raise InputError(f"{where}: expected a probability in [0, 1], found {number:g}")
+    return min(1.0, max(0.0, number))
 
 
 def require_integer(value, where, low=None, high=None):
     if not is_integer(value):
-        raise InputError(f"{where}: expected an integer, found {json.dumps(value)}")
+        raise InputError(f"{where}: expected an integer, found {quoted(value)}")
     if (low is not None and value < low) or (high is not None and value > high):
-        raise InputError(f"{where}: expected an integer in [{low}, {high}], found {value}")
+        raise InputError(f"{where}: expected an integer in [{low}, {high}], found {quoted(value)}")
     return value
 
 
-def require_list(value, where, length=None):
+def require_list(value, where, length=None, most=None):
     if not isinstance(value, list):
-        raise InputError(f"{where}: expected a list, found {json.dumps(value)}")
+        raise InputError(f"{where}: expected a list, found {quoted(value)}")
     if length is not None and len(value) != length:
         raise InputError(f"{where}: expected {length} entries, found {len(value)}")
+    if most is not None and len(value) > most:
+        raise InputError(f"{where}: {len(value)} entries, more than any imbue run writes (at most {most})")
     return value
 
 
-def require_numbers(value, where, length):
-    return [require_number(v, f"{where}[{k}]") for k, v in enumerate(require_list(value, where, length))]
+def require_numbers(value, where, length, low=-math.inf, high=math.inf):
+    return [require_number(v, f"{where}[{k}]", low, high)
+            for k, v in enumerate(require_list(value, where, length))]
 
 
-def require_cell(value, where):
-    return tuple(require_integer(v, f"{where}[{k}]") for k, v in enumerate(require_list(value, where, 2)))
+def require_probabilities(value, where, length):
+    return [require_probability(v, f"{where}[{k}]") for k, v in enumerate(require_list(value, where, length))]
+
+
+def require_cell(value, where, size):
+    """[x, y] inside a grid of size (width, height)."""
+    return tuple(require_integer(v, f"{where}[{k}]", 0, side - 1)
+                 for k, (v, side) in enumerate(zip(require_list(value, where, 2), size)))
+
+
+def require_name(value, where):
+    """A short printable text: a name in an imbue file, never a line break, a control character or a lone
+    surrogate (which could not even be printed in this message)."""
+    if not isinstance(value, str):
+        raise InputError(f"{where}: expected a string, found {quoted(value)}")
+    if len(value) > MAX_NAME_LENGTH:
+        raise InputError(f"{where}: {len(value)} characters, longer than any name imbue writes "
+                         f"(at most {MAX_NAME_LENGTH})")
+    if not value.isprintable():
+        raise InputError(f"{where}: {quoted(value)} has characters that are not printable")
+    return value
+
+
+def parse_json(text, where, line_from_error=False):
+    """JSON text as Python values, or an InputError naming `where`.
+
+    Besides bad syntax, the json module raises for what it parses but Python cannot hold: RecursionError for
+    nesting deeper than the stack, ValueError for an integer longer than int's string-conversion limit,
+    MemoryError for a value too large. None of these is in a file imbue writes.
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:  # a ValueError too: before it
+        line = f" line {error.lineno}" if line_from_error else ""
+        raise InputError(f"{where}{line}: not JSON ({error.msg})") from None
+    except RecursionError:
+        raise InputError(f"{where}: JSON nested too deeply to read") from None
+    except ValueError as error:
+        # The limit's message ends in advice for programmers ("; use sys.set_int_max_str_digits() ...").
+        raise InputError(f"{where}: JSON that Python cannot read ({str(error).split(';')[0]})") from None
+    except MemoryError:
+        raise InputError(f"{where}: JSON too large to read into memory") from None
 
 
 def read_text(path, what):
@@ -160,49 +271,84 @@ def read_text(path, what):
 
 
 def parse_optional_float(text, where):
-    """An empty field means "not measured" (test_return on most rows)."""
+    """An empty field means "not measured" (test_return on most rows; the trainer writes NaN so). Anything else
+    must be a finite number: "inf", "nan" and "1e999" are no return an episode had."""
     if text.strip() == "":
         return math.nan
     try:
-        return float(text)
+        number = float(text)
     except ValueError:
-        raise InputError(f"{where}: expected a number or an empty field, found '{text}'") from None
+        raise InputError(f"{where}: expected a number or an empty field, found {quoted(text)}") from None
+    if not math.isfinite(number):
+        raise InputError(f"{where}: expected a finite number or an empty field, found {quoted(text)}")
+    return number
+
+
+def parse_iteration(text, where):
+    # The length check first: int() of thousands of digits raises a ValueError of its own, and is slow.
+    if len(text) > len(str(MAX_ITERATIONS)) or not text.strip().isdigit():
+        raise InputError(f"{where}: iteration {quoted(text)} is not an integer in [0, {MAX_ITERATIONS}]")
+    iteration = int(text)
+    if iteration > MAX_ITERATIONS:
+        raise InputError(f"{where}: iteration {iteration} is not an integer in [0, {MAX_ITERATIONS}]")
+    return iteration
 
 
 def check_metrics_header(header, path):
     if header is None:
         raise InputError(f"{path} line 1: empty file, expected the header '{','.join(METRICS_BASE_COLUMNS)},...'")
+    if len(header) > MAX_METRICS_COLUMNS:
+        raise InputError(f"{path} line 1: {len(header)} columns, more than a run of {MAX_AGENTS} agents with "
+                         f"{MAX_ACTIONS} actions writes ({MAX_METRICS_COLUMNS})")
     if tuple(header[:len(METRICS_BASE_COLUMNS)]) != METRICS_BASE_COLUMNS:
-        raise InputError(f"{path} line 1: bad header '{','.join(header)}': "
+        shown = ",".join(header)
+        shown = shown if len(shown) <= 200 else shown[:200] + "..."
+        raise InputError(f"{path} line 1: bad header '{shown}': "
                          f"expected it to start with '{','.join(METRICS_BASE_COLUMNS)}'")
 
 
-def mean_action_columns(header):
+def mean_action_columns(header, path):
     """The action names in agent0's mean_<action> columns (as written there: anything but [A-Za-z0-9_] is '_')."""
-    return tuple(c[len(MEAN_ACTION_COLUMN_PREFIX):] for c in header if c.startswith(MEAN_ACTION_COLUMN_PREFIX))
+    names = tuple(c[len(MEAN_ACTION_COLUMN_PREFIX):] for c in header if c.startswith(MEAN_ACTION_COLUMN_PREFIX))
+    if len(names) > MAX_ACTIONS:
+        raise InputError(f"{path} line 1: {len(names)} {MEAN_ACTION_COLUMN_PREFIX}* columns, more actions than "
+                         f"imbue allows ({MAX_ACTIONS})")
+    return tuple(require_name(name, f"{path} line 1, column {MEAN_ACTION_COLUMN_PREFIX}{name[:20]}")
+                 for name in names)
+
+
+def csv_rows(text, path):
+    """(line number, fields) of each row; csv.Error (a field beyond the module's size limit, a NUL byte, a stray
+    quote) as an InputError naming the line."""
+    reader = csv.reader(text.splitlines())
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as error:
+            raise InputError(f"{path} line {reader.line_num}: not CSV ({error})") from None
+        yield reader.line_num, row
 
 
 def load_metrics(path):
     """Returns {"iteration", "train_return", "test_return"} as numpy arrays (NaN where not measured), and
     "action_columns", the action names of the mean-action columns (empty if it has none)."""
-    rows = csv.reader(read_text(path, "written by 'imbue train'").splitlines())
-    header = next(rows, None)
+    rows = csv_rows(read_text(path, "written by 'imbue train'"), path)
+    _, header = next(rows, (1, None))
     check_metrics_header(header, path)
     iterations, train, test = [], [], []
-    for line_number, row in enumerate(rows, start=2):
+    for line_number, row in rows:
         if not row:
             continue
         if len(row) != len(header):
             raise InputError(f"{path} line {line_number}: {len(row)} fields, the header has {len(header)}")
         where = f"{path} line {line_number}"
-        try:
-            iterations.append(int(row[0]))
-        except ValueError:
-            raise InputError(f"{where}: iteration '{row[0]}' is not an integer") from None
+        iterations.append(parse_iteration(row[0], where))
         train.append(parse_optional_float(row[2], f"{where}, train_return"))
         test.append(parse_optional_float(row[3], f"{where}, test_return"))
     return {"iteration": np.array(iterations, dtype=float), "train_return": np.array(train, dtype=float),
-            "test_return": np.array(test, dtype=float), "action_columns": mean_action_columns(header)}
+            "test_return": np.array(test, dtype=float), "action_columns": mean_action_columns(header, path)}
 
 
 # ---------------------------------------------------------------------------
@@ -211,28 +357,29 @@ def load_metrics(path):
 
 def require_actions(value, where, action_count):
     return [require_integer(a, f"{where}[{k}]", 0, action_count - 1)
-            for k, a in enumerate(require_list(value, where))]
+            for k, a in enumerate(require_list(value, where, most=MAX_EPISODE_STEPS))]
 
 
-def parse_grid_trajectory_agent(obj, where):
+def parse_grid_trajectory_agent(obj, where, size):
+    """An agent of a grid episode on a grid of size (width, height): every cell inside it."""
     for key in GRID_TRAJECTORY_AGENT_KEYS:
         require_key(obj, key, where)
-    positions = require_list(obj["positions"], f"{where}.positions")
+    positions = require_list(obj["positions"], f"{where}.positions", most=MAX_EPISODE_STEPS)
     headings = require_list(obj["headings"], f"{where}.headings")
     if len(headings) != len(positions):
         raise InputError(f"{where}: {len(positions)} positions but {len(headings)} headings")
     if not isinstance(obj["arrived"], bool):
-        raise InputError(f"{where}.arrived: expected true or false, found {json.dumps(obj['arrived'])}")
+        raise InputError(f"{where}.arrived: expected true or false, found {quoted(obj['arrived'])}")
     actions = require_actions(obj["actions"], f"{where}.actions", len(GRID_ACTION_NAMES))
     if len(actions) > len(positions):
         raise InputError(f"{where}: {len(actions)} actions but only {len(positions)} positions")
     return {
-        "prior": require_numbers(obj["prior"], f"{where}.prior", len(GRID_ACTION_NAMES)),
-        "start": require_cell(obj["start"], f"{where}.start"),
+        "prior": require_probabilities(obj["prior"], f"{where}.prior", len(GRID_ACTION_NAMES)),
+        "start": require_cell(obj["start"], f"{where}.start", size),
         "start_heading": require_integer(obj["start_heading"], f"{where}.start_heading", 0, 3),
-        "destination": require_cell(obj["destination"], f"{where}.destination"),
+        "destination": require_cell(obj["destination"], f"{where}.destination", size),
         "actions": actions,
-        "positions": [require_cell(p, f"{where}.positions[{k}]") for k, p in enumerate(positions)],
+        "positions": [require_cell(p, f"{where}.positions[{k}]", size) for k, p in enumerate(positions)],
         "headings": [require_integer(h, f"{where}.headings[{k}]", 0, 3) for k, h in enumerate(headings)],
         "arrived": obj["arrived"],
     }
@@ -243,15 +390,15 @@ def parse_trajectory_agent(obj, where, action_count):
     for key in TRAJECTORY_AGENT_KEYS:
         require_key(obj, key, where)
     return {
-        "prior": require_numbers(obj["prior"], f"{where}.prior", action_count),
+        "prior": require_probabilities(obj["prior"], f"{where}.prior", action_count),
         "actions": require_actions(obj["actions"], f"{where}.actions", action_count),
         "return": require_number(obj["return"], f"{where}.return"),
     }
 
 
 def require_point(value, where):
-    """[x, y] on the spread's plane."""
-    return tuple(require_numbers(value, where, 2))
+    """[x, y] on the spread's plane, within the reach of its agents."""
+    return tuple(require_numbers(value, where, 2, -MAX_PLANE_COORDINATE, MAX_PLANE_COORDINATE))
 
 
 def parse_spread_trajectory_agent(obj, where, action_count, steps):
@@ -271,16 +418,17 @@ def parse_spread_episode_fields(obj, where):
     """{"steps", "landmarks", "final_landmark_distance", "final_occupied_landmarks"} (the last two None if absent)."""
     for key in SPREAD_TRAJECTORY_EPISODE_KEYS:
         require_key(obj, key, where)
-    landmarks = require_list(obj["landmarks"], f"{where}: landmarks")
+    # As many landmarks as agents in simple_spread.
+    landmarks = require_list(obj["landmarks"], f"{where}: landmarks", most=MAX_AGENTS)
     if not landmarks:
         raise InputError(f"{where}: landmarks is empty")
     distance = obj.get("final_landmark_distance")
     occupied = obj.get("final_occupied_landmarks")
     return {
-        "steps": require_integer(obj["steps"], f"{where}: steps", 0),
+        "steps": require_integer(obj["steps"], f"{where}: steps", 0, MAX_SPREAD_STEPS),
         "landmarks": [require_point(p, f"{where}: landmarks[{k}]") for k, p in enumerate(landmarks)],
         "final_landmark_distance": (None if distance is None
-                                    else require_number(distance, f"{where}: final_landmark_distance")),
+                                    else require_number(distance, f"{where}: final_landmark_distance", 0)),
         "final_occupied_landmarks": (None if occupied is None else require_integer(
             occupied, f"{where}: final_occupied_landmarks", 0, len(landmarks))),
     }
@@ -307,30 +455,41 @@ def parse_episode(obj, where, action_count=len(GRID_ACTION_NAMES)):
     if grid and action_count != len(GRID_ACTION_NAMES):
         raise InputError(f"{where}: a grid episode (it has 'grid'), but the run has {action_count} actions, "
                          f"not the grid's {len(GRID_ACTION_NAMES)}: are the files from the same run?")
-    size = None
-    if grid:
-        size = require_cell(obj["grid"], f"{where}: grid")
-        if size[0] < 1 or size[1] < 1:
-            raise InputError(f"{where}: grid [{size[0]}, {size[1]}] must be at least 1 x 1")
-    agents = require_list(obj["agents"], f"{where}: agents")
-    if not agents:
-        raise InputError(f"{where}: agents is empty")
+    size = require_grid_size(obj["grid"], f"{where}: grid") if grid else None
+    require_integer(obj["steps"], f"{where}: steps", 0, MAX_EPISODE_STEPS)
+    agents = require_agents(obj["agents"], f"{where}: agents")
     return {
-        "episode": require_integer(obj["episode"], f"{where}: episode"),
+        "episode": require_episode_number(obj["episode"], f"{where}: episode"),
         "grid": size,
         "landmarks": None,
-        "agents": [parse_grid_trajectory_agent(a, f"{where}: agents[{i}]") if grid
+        "agents": [parse_grid_trajectory_agent(a, f"{where}: agents[{i}]", size) if grid
                    else parse_trajectory_agent(a, f"{where}: agents[{i}]", action_count)
                    for i, a in enumerate(agents)],
     }
 
 
+def require_grid_size(value, where):
+    """(width, height) as imbue's config accepts them: a larger grid is no run's, and would take ages to draw."""
+    return tuple(require_integer(v, f"{where}[{k}]", MIN_GRID_SIDE, MAX_GRID_SIDE)
+                 for k, v in enumerate(require_list(value, where, 2)))
+
+
+def require_agents(value, where):
+    agents = require_list(value, where, most=MAX_AGENTS)
+    if not agents:
+        raise InputError(f"{where} is empty")
+    return agents
+
+
+def require_episode_number(value, where):
+    # Numbered from 0 within one evaluation; concatenated files repeat numbers, never exceed the largest count.
+    return require_integer(value, where, 0, MAX_EPISODES)
+
+
 def parse_spread_episode(obj, where, action_count):
     episode = parse_spread_episode_fields(obj, where)
-    agents = require_list(obj["agents"], f"{where}: agents")
-    if not agents:
-        raise InputError(f"{where}: agents is empty")
-    episode.update(episode=require_integer(obj["episode"], f"{where}: episode"), grid=None,
+    agents = require_agents(obj["agents"], f"{where}: agents")
+    episode.update(episode=require_episode_number(obj["episode"], f"{where}: episode"), grid=None,
                    agents=[parse_spread_trajectory_agent(a, f"{where}: agents[{i}]", action_count, episode["steps"])
                            for i, a in enumerate(agents)])
     return episode
@@ -343,10 +502,7 @@ def load_trajectories(path, action_count=len(GRID_ACTION_NAMES)):
         if not line.strip():
             continue
         where = f"{path} line {line_number}"
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as error:
-            raise InputError(f"{where}: not JSON ({error.msg})") from None
+        obj = parse_json(line, where)
         if episodes and is_grid_episode(obj) != (episodes[0]["grid"] is not None):
             raise InputError(f"{where}: {'a' if is_grid_episode(obj) else 'no'} 'grid' key, unlike the first "
                              f"episode: are the lines from the same run?")
@@ -375,27 +531,30 @@ def are_spread_episodes(episodes):
 
 
 def load_json_object(path, what):
-    try:
-        obj = json.loads(read_text(path, what))
-    except json.JSONDecodeError as error:
-        raise InputError(f"{path} line {error.lineno}: not JSON ({error.msg})") from None
+    obj = parse_json(read_text(path, what), path, line_from_error=True)
     if not isinstance(obj, dict):
         raise InputError(f"{path}: expected a JSON object at the top level")
     return obj
 
 
 def require_per_action(value, where, action_names):
-    """A list with one number per action."""
+    """A list with one probability (or frequency) per action."""
     if isinstance(value, list) and len(value) != len(action_names):
         raise InputError(f"{where}: expected {len(action_names)} entries, one per action "
                          f"({', '.join(action_names)}), found {len(value)}")
-    return require_numbers(value, where, len(action_names))
+    return require_probabilities(value, where, len(action_names))
 
 
 def optional_number(obj, key, where):
-    """None where the key is absent or null: a figure this environment or this evaluation does not give."""
+    """None where the key is absent or null: a figure this environment or this evaluation does not give.
+
+    Rates and total variations are in [0, 1]; a KL divergence is only >= 0 (both up to rounding)."""
     value = obj.get(key)
-    return None if value is None else require_number(value, f"{where}.{key}")
+    if value is None:
+        return None
+    if key in EVALUATION_AGENT_FRACTIONS:
+        return require_probability(value, f"{where}.{key}")
+    return max(0.0, require_number(value, f"{where}.{key}", -PROBABILITY_TOLERANCE))
 
 
 def parse_evaluation_agent(obj, where, action_names=GRID_ACTION_NAMES):
@@ -405,7 +564,7 @@ def parse_evaluation_agent(obj, where, action_names=GRID_ACTION_NAMES):
         "prior": require_per_action(obj["prior"], f"{where}.prior", action_names),
         "action_frequencies": require_per_action(obj["action_frequencies"], f"{where}.action_frequencies",
                                                  action_names),
-        "forbidden_actions": require_integer(obj["forbidden_actions"], f"{where}.forbidden_actions", 0),
+        "forbidden_actions": require_integer(obj["forbidden_actions"], f"{where}.forbidden_actions", 0, MAX_COUNT),
         "mean_policy": (None if obj.get("mean_policy") is None
                         else require_per_action(obj["mean_policy"], f"{where}.mean_policy", action_names)),
     }
@@ -415,20 +574,23 @@ def parse_evaluation_agent(obj, where, action_names=GRID_ACTION_NAMES):
 
 
 def optional_string(obj, key, where):
+    """A name, or None where the key is absent or null."""
     value = obj.get(key)
-    if value is not None and not isinstance(value, str):
-        raise InputError(f"{where}: {key}: expected a string, found {json.dumps(value)}")
-    return value
+    return None if value is None else require_name(value, f"{where}: {key}")
+
+
+def optional_integer(obj, key, where, low, high):
+    """None unless the value is an integer, as files from before a key had its meaning may have anything there;
+    an integer must be in [low, high], as it is shown."""
+    value = obj.get(key)
+    return require_integer(value, f"{where}: {key}", low, high) if is_integer(value) else None
 
 
 def parse_evaluation(obj, path, action_names=GRID_ACTION_NAMES):
     """evaluation.json, already read as a JSON object."""
-    episodes = require_integer(require_key(obj, "episodes", path), f"{path}: episodes", 0)
-    agents = require_list(require_key(obj, "agents", path), f"{path}: agents")
-    if not agents:
-        raise InputError(f"{path}: agents is empty")
-    seed = obj.get("seed")
-    return {"episodes": episodes, "seed": seed if is_integer(seed) else None,
+    episodes = require_integer(require_key(obj, "episodes", path), f"{path}: episodes", 0, MAX_EPISODES)
+    agents = require_agents(require_key(obj, "agents", path), f"{path}: agents")
+    return {"episodes": episodes, "seed": optional_integer(obj, "seed", path, 0, MAX_SEED),
             "env": optional_string(obj, "env", path), "policy": optional_string(obj, "policy", path),
             "agents": [parse_evaluation_agent(a, f"{path}: agents[{i}]", action_names) for i, a in enumerate(agents)]}
 
@@ -442,12 +604,15 @@ def load_evaluation(path, action_names=GRID_ACTION_NAMES):
 
 
 def parse_action_names(value, where):
-    names = require_list(value, where)
+    names = require_list(value, where, most=MAX_ACTIONS)
     if not names:
         raise InputError(f"{where}: is empty, expected the names of the actions")
+    if len(names) < MIN_ACTIONS:
+        raise InputError(f"{where}: {len(names)} action, fewer than imbue allows ({MIN_ACTIONS})")
     for k, name in enumerate(names):
         if not isinstance(name, str) or not name:
-            raise InputError(f"{where}[{k}]: expected an action's name, found {json.dumps(name)}")
+            raise InputError(f"{where}[{k}]: expected an action's name, found {quoted(name)}")
+        require_name(name, f"{where}[{k}]")
     return tuple(names)
 
 
@@ -486,7 +651,25 @@ def load_summary(path):
     """summary.json only adds titles, so a run without one still plots."""
     if not os.path.exists(path):
         return {}
-    return load_json_object(path, "written by 'imbue train'")
+    return check_summary(load_json_object(path, "written by 'imbue train'"), path)
+
+
+# summary.json's keys that the titles show, besides "name": shown where they are strings or integers (older
+# summaries may hold other things there), so those must be short names or integers in range.
+SUMMARY_NAMES = ("observation", "env")
+SUMMARY_INTEGERS = {"seed": MAX_SEED, "iterations": MAX_ITERATIONS}
+
+
+def check_summary(summary, path):
+    """The summary, once every key a title shows is a short name or an integer in range."""
+    if "name" in summary:  # shown whatever it is
+        require_name(summary["name"], f"{path}: name")
+    for key in SUMMARY_NAMES:
+        if isinstance(summary.get(key), str):
+            require_name(summary[key], f"{path}: {key}")
+    for key, high in SUMMARY_INTEGERS.items():
+        optional_integer(summary, key, path, 0, high)
+    return summary
 
 
 def check_same_agent_count(evaluation, episodes, evaluation_path, episodes_path):
@@ -706,7 +889,10 @@ def panel_caption(letter, caption, episode, fits):
     if len(agents) == 1:
         facts = sentence_case(describe_path(agents[0])) + "."
     else:
-        facts = " ".join(f"{sentence_case(agent_name(a, i))}: {describe_path(a)}." for i, a in enumerate(agents))
+        facts = " ".join(f"{sentence_case(agent_name(a, i))}: {describe_path(a)}."
+                         for i, a in enumerate(agents[:MAX_DESCRIBED_AGENTS]))
+        if len(agents) > MAX_DESCRIBED_AGENTS:
+            facts += f" And {len(agents) - MAX_DESCRIBED_AGENTS} more agents."
     return head + " " + facts
 
 
@@ -715,8 +901,10 @@ def panel_caption(letter, caption, episode, fits):
 
 
 def agent_offset(index, count):
-    """A small diagonal shift per agent, centred on the cell, so shared cells show every agent."""
-    shift = (index - (count - 1) / 2) * AGENT_OFFSET
+    """A small diagonal shift per agent, centred on the cell, so shared cells show every agent; closer together
+    where many agents would otherwise be pushed out of their cells."""
+    spacing = AGENT_OFFSET if count < 2 else min(AGENT_OFFSET, MAX_AGENT_SPREAD / (count - 1))
+    shift = (index - (count - 1) / 2) * spacing
     return np.array([shift, -shift])
 
 
@@ -729,20 +917,28 @@ def path_cells(agent):
 
 
 def blocked_cells(agent):
-    """Cells where a step left the agent in place (it tried to leave the grid)."""
+    """Cells where a step left the agent in place (it tried to leave the grid), each once: a long episode can
+    be blocked a million times, always in the few cells along the edge."""
     cells = path_cells(agent)
-    return [cells[t] for t in range(1, len(cells)) if cells[t] == cells[t - 1]]
+    return list(dict.fromkeys(cells[t] for t in range(1, len(cells)) if cells[t] == cells[t - 1]))
 
 
 def draw_grid(ax, width, height):
-    for x in range(width + 1):
-        ax.plot([x - 0.5, x - 0.5], [-0.5, height - 0.5], color="0.8", lw=0.8, zorder=0)
-    for y in range(height + 1):
-        ax.plot([-0.5, width - 0.5], [y - 0.5, y - 0.5], color="0.8", lw=0.8, zorder=0)
+    if max(width, height) <= MAX_CELL_LINES:
+        for x in range(width + 1):
+            ax.plot([x - 0.5, x - 0.5], [-0.5, height - 0.5], color="0.8", lw=0.8, zorder=0)
+        for y in range(height + 1):
+            ax.plot([-0.5, width - 0.5], [y - 0.5, y - 0.5], color="0.8", lw=0.8, zorder=0)
+    else:  # cells too small to outline: only the grid's edge
+        ax.plot([-0.5, width - 0.5, width - 0.5, -0.5, -0.5], [-0.5, -0.5, height - 0.5, height - 0.5, -0.5],
+                color="0.8", lw=0.8, zorder=0)
     ax.set_xlim(-0.6, width - 0.4)
     ax.set_ylim(-0.6, height - 0.4)  # y grows north: row 0 at the bottom
-    ax.set_xticks(range(width))
-    ax.set_yticks(range(height))
+    for axis, side in ((ax.xaxis, width), (ax.yaxis, height)):
+        if side <= MAX_CELL_TICKS:
+            axis.set_ticks(range(side))
+        else:
+            axis.set_major_locator(MaxNLocator(integer=True))
     ax.set_aspect("equal")
     ax.tick_params(length=0, labelsize=8)
     for spine in ax.spines.values():
@@ -795,10 +991,18 @@ def draw_start(ax, agent, offset, colour):
             markeredgecolor="black", markeredgewidth=1.0, linestyle="none", zorder=4)
 
 
+def draw_path_line(ax, agent, offset, colour):
+    """The path as one line: for paths of more moves than arrows can show apart."""
+    cells = np.array(path_cells(agent), dtype=float) + offset
+    ax.plot(cells[:, 0], cells[:, 1], color=colour, lw=1.0, alpha=0.8, zorder=3)
+
+
 def draw_blocked_steps(ax, agent, offset, colour):
-    for cell in blocked_cells(agent):
-        x, y = np.array(cell, dtype=float) + offset
-        ax.plot(x, y, marker="x", markersize=8, markeredgewidth=2, color=colour, linestyle="none", zorder=4)
+    cells = blocked_cells(agent)
+    if cells:
+        xy = np.array(cells, dtype=float) + offset
+        ax.plot(xy[:, 0], xy[:, 1], marker="x", markersize=8, markeredgewidth=2, color=colour, linestyle="none",
+                zorder=4)
 
 
 def draw_destination(ax, agent, offset, colour, show_owner):
@@ -809,22 +1013,39 @@ def draw_destination(ax, agent, offset, colour, show_owner):
         ax.plot(x, y, marker="o", markersize=5, color=colour, linestyle="none", zorder=2)
 
 
+def draws_arrows(episode):
+    """Whether the panel has few enough distinct moves to draw each as an arrow."""
+    return sum(len(distinct_moves(a)) for a in episode["agents"]) <= MAX_ARROWS_PER_PANEL
+
+
 def draw_episode(ax, episode):
     width, height = episode["grid"]
     draw_grid(ax, width, height)
     count = len(episode["agents"])
+    arrows = draws_arrows(episode)
     for index, agent in enumerate(episode["agents"]):
         colour = AGENT_COLOURS[index % len(AGENT_COLOURS)]
         offset = agent_offset(index, count)
         draw_destination(ax, agent, offset, colour, show_owner=count > 1)
-        draw_path_arrows(ax, agent, offset, colour)
+        if arrows:
+            draw_path_arrows(ax, agent, offset, colour)
+        else:
+            draw_path_line(ax, agent, offset, colour)
         draw_blocked_steps(ax, agent, offset, colour)
         draw_start(ax, agent, offset, colour)
 
 
+def more_agents_handle(agents, shown):
+    """A legend row saying how many agents the rows above leave out."""
+    return Line2D([], [], linestyle="none", label=f"... and {len(agents) - shown} more agents")
+
+
 def trajectory_legend_handles(agents, any_blocked):
+    shown = agents[:MAX_LEGEND_AGENTS]
     handles = [Line2D([], [], color=AGENT_COLOURS[i % len(AGENT_COLOURS)], lw=2.5, label=prior_label(a["prior"]))
-               for i, a in enumerate(agents)]
+               for i, a in enumerate(shown)]
+    if len(agents) > len(shown):
+        handles.append(more_agents_handle(agents, len(shown)))
     handles.append(Line2D([], [], marker="^", markersize=11, color="0.6", markeredgecolor="black", linestyle="none",
                           label="start, pointing along its heading"))
     handles.append(Line2D([], [], marker="o", markersize=13, markerfacecolor="none", markeredgecolor=DESTINATION_COLOUR,
@@ -958,8 +1179,11 @@ def draw_spread_episode(ax, episode, limits):
 
 
 def spread_legend_handles(agents, action_names):
+    shown = agents[:MAX_LEGEND_AGENTS]
     handles = [Line2D([], [], color=AGENT_COLOURS[i % len(AGENT_COLOURS)], lw=2.5,
-                      label=f"agent {i}, {prior_label(a['prior'], action_names)}") for i, a in enumerate(agents)]
+                      label=f"agent {i}, {prior_label(a['prior'], action_names)}") for i, a in enumerate(shown)]
+    if len(agents) > len(shown):
+        handles.append(more_agents_handle(agents, len(shown)))
     handles.append(Line2D([], [], marker="s", markersize=8, color="0.6", markeredgecolor="black", linestyle="none",
                           label="initial position (dots: after each step)"))
     handles.append(Line2D([], [], marker="o", markersize=14, markerfacecolor=to_rgba("0.6", 0.3),
@@ -975,7 +1199,7 @@ def spread_trajectories_figure(episodes, summary, run_name, action_names):
     rows = math.ceil(len(shown) / columns)
     limits = spread_limits(shown)
     agents = episodes[0]["agents"]
-    legend_rows = math.ceil((len(agents) + 3) / 2)
+    legend_rows = math.ceil((min(len(agents), MAX_LEGEND_AGENTS + 1) + 3) / 2)
     fig = plt.figure(figsize=(max(4.6 * columns, 9.0), 4.8 * rows + 0.35 * legend_rows + 0.8), layout="constrained")
     grid = fig.add_gridspec(rows + 1, columns, height_ratios=[1] * rows + [0.075 * legend_rows])
     for k, episode in enumerate(shown):
@@ -1047,6 +1271,11 @@ CHARACTERIZATION_PANEL_SIZE = (5.2, 4.6)
 INCHES_PER_BAR = 0.24
 # Figures wider than this stack their agents' panels in rows instead of setting them side by side.
 MAX_FIGURE_WIDTH = 16.0
+# Panels side by side in one row at most; more agents' go on in further rows.
+MAX_PANELS_PER_ROW = 4
+# Agents shown at most, so that a run of 1024 agents still gives a figure that can be drawn (one panel each
+# would be a picture beyond the 2^16 pixels a side that matplotlib can render) and read.
+MAX_CHARACTERIZATION_PANELS = 16
 # What the y axis, the axes' margins and the legend take from a panel's width (inches), for layout estimates.
 PANEL_MARGIN = 1.0
 VALUE_LABEL_FONTSIZE = 8
@@ -1164,20 +1393,32 @@ def draw_characterization(ax, index, agent, action_names=GRID_ACTION_NAMES, poli
         ax.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8)
 
 
+def characterization_grid(layout, count):
+    """(rows, columns) of the panels: side by side in rows of a few, or one above the other."""
+    if not layout["side_by_side"]:
+        return count, 1
+    columns = min(count, MAX_PANELS_PER_ROW)
+    return math.ceil(count / columns), columns
+
+
 def characterization_figure(evaluation, summary, run_name, action_names=GRID_ACTION_NAMES):
-    agents = evaluation["agents"]
+    agents = evaluation["agents"][:MAX_CHARACTERIZATION_PANELS]
     layout = characterization_layout(action_names, agents)
     width, height = CHARACTERIZATION_PANEL_SIZE
     if layout["turn_ticks"]:
         height += min(2.0, text_width(layout["longest_tick"], TICK_LABEL_FONTSIZE) * 0.6)
-    rows, columns = (1, len(agents)) if layout["side_by_side"] else (len(agents), 1)
+    rows, columns = characterization_grid(layout, len(agents))
     fig, axes = plt.subplots(rows, columns, figsize=(layout["panel_width"] * columns, height * rows), squeeze=False)
+    for ax in axes.flat[len(agents):]:  # the last row's leftover places
+        ax.axis("off")
     for index, (ax, agent) in enumerate(zip(axes.flat, agents)):
         draw_characterization(ax, index, agent, action_names, evaluation.get("policy"), layout)
         ax.set_gid(f"panel-characterization-{index + 1}")
     seed = f", seed {evaluation['seed']}" if evaluation["seed"] is not None else ""
     policy = f", {evaluation['policy']} policy" if evaluation.get("policy") is not None else ""
-    title = (f"Evaluated behaviour vs prior ({evaluation['episodes']} episodes{seed}{policy}): "
+    shown = (f", agents 0 to {len(agents) - 1} of {len(evaluation['agents'])}"
+             if len(agents) < len(evaluation["agents"]) else "")
+    title = (f"Evaluated behaviour vs prior ({evaluation['episodes']} episodes{seed}{policy}{shown}): "
              f"{figure_title(summary, run_name)}")
     fig.suptitle(wrap_to_figure(title, fig, 10), fontsize=10)
     fig.tight_layout()
