@@ -55,6 +55,7 @@ add_library(imbue
   src/train/run.cc
   src/train/state.cc
   src/train/flops.cc
+  src/train/memory.cc
   src/train/bench.cc
   src/sweep/sweep.cc
   src/sweep/report.cc

@@ -41,6 +41,7 @@
 #include "imbue/io/checkpoint.h"
 #include "imbue/io/files.h"
 #include "imbue/train/bench.h"
+#include "imbue/train/memory.h"
 #include "imbue/train/run.h"
 #include "progress.h"
 #include "sweep_command.h"
@@ -193,7 +194,10 @@ int RunTrain(const TrainArgs& args) {
   const imbue::RunConfig& config = *loaded;
   if (args.dry_run) {
     std::cout << imbue::RunConfigToToml(config);
-    return 0;
+    // Beside the config, not in it: stdout stays a config that trains.
+    std::cerr << imbue::DescribeMemory(imbue::EstimateTrainingMemory(config));
+    const imbue::Status fits = imbue::CheckMemoryFits(config);
+    return fits.ok() ? 0 : Fail(fits.message());
   }
   const std::string run_dir = args.out.empty() ? fmt::format("runs/{}-seed{}", config.name, config.seed) : args.out;
   InstallStopHandlers();
@@ -557,21 +561,34 @@ int main(int argc, char** argv) {
     app.exit(e);
     return kBadInput;
   }
-  if (train->parsed()) return RunTrain(train_args);
-  if (oracle->parsed()) return RunOracle(oracle_args);
-  if (plot->parsed()) return RunPlot(plot_args, argv[0]);
-  if (bench->parsed()) return RunBench(bench_args);
-  if (inspect->parsed()) return RunInspect(inspect_args);
-  if (sweep->parsed()) {
-    InstallStopHandlers();
-    const int code = imbue::cli::RunSweepCommand(sweep_args, [] { return g_stop_signal != 0; });
-    return g_stop_signal != 0 ? 128 + g_stop_signal : code;
+  // An allocation that fails anywhere (a run directory from a larger machine,
+  // a size the estimate did not foresee) ends with a message and exit 2, never
+  // an abort. What was saved stays: checkpoints are written atomically.
+  auto dispatch = [&]() -> int {
+    if (train->parsed()) return RunTrain(train_args);
+    if (oracle->parsed()) return RunOracle(oracle_args);
+    if (plot->parsed()) return RunPlot(plot_args, argv[0]);
+    if (bench->parsed()) return RunBench(bench_args);
+    if (inspect->parsed()) return RunInspect(inspect_args);
+    if (sweep->parsed()) {
+      InstallStopHandlers();
+      const int code = imbue::cli::RunSweepCommand(sweep_args, [] { return g_stop_signal != 0; });
+      return g_stop_signal != 0 ? 128 + g_stop_signal : code;
+    }
+    if (report->parsed()) {
+      std::string error;
+      const std::string script = FindPlotScript(argv[0], &error);
+      if (script.empty() && !report_args.no_figures) return Fail(error);
+      return imbue::cli::RunReportCommand(report_args, script);
+    }
+    return RunEval(eval_args);
+  };
+  try {
+    return dispatch();
+  } catch (const std::bad_alloc&) {
+    return Fail("out of memory: an allocation failed; lower the config's sizes (algo.hidden_width, "
+                "replay.capacity, algo.batch_size; 'imbue train CONFIG --dry-run' shows the estimate)");
+  } catch (const std::exception& error) {
+    return Fail(error.what());
   }
-  if (report->parsed()) {
-    std::string error;
-    const std::string script = FindPlotScript(argv[0], &error);
-    if (script.empty() && !report_args.no_figures) return Fail(error);
-    return imbue::cli::RunReportCommand(report_args, script);
-  }
-  return RunEval(eval_args);
 }

@@ -53,8 +53,28 @@ bool ParseNetworks(ByteReader& r, std::vector<NetworkState>* networks) {
 
 uint64_t CheckpointHash(std::string_view bytes) { return XXH3_64bits(bytes.data(), bytes.size()); }
 
+// The bytes SerializeCheckpoint writes, to within the fixed-size fields
+// (reserved as slack): one allocation for the whole file.
+size_t SerializedSizeBound(const Checkpoint& c) {
+  const TrainerState& t = c.trainer;
+  size_t floats = 0;
+  for (const NetworkState& network : t.networks) floats += static_cast<size_t>(network.parameters.size());
+  for (const OptimizerState& adam : t.optimizers) {
+    floats += static_cast<size_t>(adam.first_moment.size() + adam.second_moment.size());
+  }
+  for (const Eigen::MatrixXf* m : {&t.replay.observations, &t.replay.actions, &t.replay.rewards,
+                                   &t.replay.next_observations, &t.replay.next_arrived}) {
+    floats += static_cast<size_t>(m->size());
+  }
+  const size_t doubles = t.episode_returns.size() + c.log.train_returns.size();
+  const size_t fields = 64 * (t.networks.size() + t.optimizers.size()) + 4096;  // Shapes, counts, section frames.
+  return floats * sizeof(float) + doubles * sizeof(double) + c.config_toml.size() + t.environments.size() +
+         c.log.metrics_csv.size() + fields;
+}
+
 std::string SerializeCheckpoint(const Checkpoint& c) {
   ByteWriter w;
+  w.Reserve(SerializedSizeBound(c));
   w.PutBytes(kCheckpointMagic, sizeof(kCheckpointMagic));
   w.Put<uint32_t>(kCheckpointVersion);
   const TrainerState& t = c.trainer;

@@ -15,6 +15,7 @@
 
 #include "imbue/io/checkpoint.h"
 #include "imbue/io/files.h"
+#include "imbue/train/memory.h"
 
 namespace imbue {
 namespace {
@@ -248,6 +249,8 @@ StatusOr<TrainOutcome> TrainToLockedDirectory(const RunConfig& config, const std
 
 StatusOr<TrainOutcome> TrainToDirectory(const RunConfig& config, const std::string& run_dir,
                                         const TrainOptions& options) {
+  // Refused before the directory exists: nothing is written for a run that cannot fit.
+  IMBUE_RETURN_IF_ERROR(CheckMemoryFits(config));
   std::error_code ec;
   fs::create_directories(run_dir, ec);
   if (ec) return Status::Error(fmt::format("{}: cannot create run directory: {}", run_dir, ec.message()));
@@ -314,6 +317,7 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   StatusOr<RunConfig> loaded = LoadRunDirectoryConfig(run_dir);
   if (!loaded.ok()) return loaded.status();
   const RunConfig& config = *loaded;
+  IMBUE_RETURN_IF_ERROR(CheckMemoryFits(config));  // This machine may be smaller than the one that started it.
   if (!fs::exists(checkpoint_path)) {
     // Stopped before its first checkpoint: the same run from the start is the same run.
     TrainOptions fresh = options;
@@ -394,6 +398,7 @@ StatusOr<std::unique_ptr<Trainer>> RestoreCheckedTrainer(const RunConfig& config
 StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir) {
   StatusOr<RunConfig> config = LoadRunDirectoryConfig(run_dir);
   if (!config.ok()) return config.status();
+  IMBUE_RETURN_IF_ERROR(CheckMemoryFits(*config));  // Reading it back restores the whole state.
   const fs::path dir(run_dir);
   const std::string checkpoint_path = (dir / "checkpoint.bin").string();
   Checkpoint checkpoint;

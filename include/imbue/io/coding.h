@@ -36,6 +36,9 @@ class ByteWriter {
   void BeginSection(const char* tag);
   void EndSection();
 
+  // Room for count more bytes, so that a large file is built without the
+  // string's doublings (each holds the old and the new buffer at once).
+  void Reserve(size_t count) { out_.reserve(out_.size() + count); }
   std::string& bytes() { return out_; }
   size_t size() const { return out_.size(); }
 
