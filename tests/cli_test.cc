@@ -572,6 +572,19 @@ TEST(Cli, OracleCountsReturnOptimalDetoursOfTheReward) {
   EXPECT_EQ(RunCli({"oracle", dir / "distance.toml", "--set", "env.reward=stepp"}, dir).exit_code, 2);
 }
 
+// The oracle's work grows as the square of the cells: a grid past its bound
+// is refused at once, naming the keys, instead of running for hours.
+TEST(Cli, OracleRefusesAGridPastItsBoundAtOnce) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const CliResult large = RunCli({"oracle", dir / "good.toml", "--set", "env.width=1024", "--set", "env.height=1024"}, dir);
+  EXPECT_EQ(large.exit_code, 2) << large.err;
+  EXPECT_NE(large.err.find("'env.width'"), std::string::npos) << large.err;
+  EXPECT_NE(large.err.find("bounded at 2304 cells"), std::string::npos) << large.err;
+  const CliResult largest = RunCli({"oracle", dir / "good.toml", "--set", "env.width=48", "--set", "env.height=2"}, dir);
+  EXPECT_EQ(largest.exit_code, 0) << largest.err;
+}
+
 TEST(Cli, BenchReportsEveryPhase) {
   TempDir dir;
   WriteAll(dir / "good.toml", kGoodConfig);

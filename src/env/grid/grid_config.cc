@@ -65,6 +65,17 @@ std::unique_ptr<EpisodeAnalyzer> GridDefinition::MakeAnalyzer(const AnalysisCont
 
 StatusOr<std::string> GridDefinition::OracleReport(const AnalysisContext& context) const {
   const GridConfig& env = config_;
+  // One value iteration over every state per destination: the work grows as
+  // the square of the cells (32x32 takes about 2 s, 48x48 15 s, 64x64 a minute,
+  // 1024x1024 centuries). Refused past 48x48's cells rather than left to run.
+  constexpr int kMaxOracleCells = 48 * 48;
+  if (env.width * env.height > kMaxOracleCells) {
+    return Status::Error(fmt::format(
+        "'env.width', 'env.height': the oracle runs one value iteration over all {} x {} x 4 states for each of the "
+        "{} destinations, work that grows as the square of the cells; it is bounded at {} cells (48x48), about 15 s "
+        "on one core",
+        env.width, env.height, env.width * env.height, kMaxOracleCells));
+  }
   std::string out = fmt::format("Reward '{}', gamma {}, start ({}, {}) heading {}: cells show shortest/return-optimal "
                                 "steps\n",
                                 RewardKindName(env.reward), context.gamma, env.start.x, env.start.y, env.start_heading);
