@@ -196,9 +196,10 @@ int RunTrain(const TrainArgs& args) {
     std::cout << imbue::RunConfigToToml(config);
     // Beside the config, not in it: stdout stays a config that trains.
     std::cerr << imbue::DescribeMemory(imbue::EstimateTrainingMemory(config));
-    const imbue::Status fits = imbue::CheckMemoryFits(config);
-    return fits.ok() ? 0 : Fail(fits.message());
   }
+  const imbue::Status fits = imbue::CheckMemoryFits(config).Prefixed(args.config_path);
+  if (!fits.ok()) return Fail(fits.message());
+  if (args.dry_run) return 0;
   const std::string run_dir = args.out.empty() ? fmt::format("runs/{}-seed{}", config.name, config.seed) : args.out;
   InstallStopHandlers();
   const imbue::StatusOr<imbue::TrainOutcome> trained =
