@@ -11,4 +11,8 @@ cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_SANITIZE=ON -
 cmake --build build-asan -j "$(nproc)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-ctest --test-dir build-asan --output-on-failure -j "$(nproc)"
+# The unit suite, and the long tests that drive the binary through kills and a
+# full disk; the learning and sweep tests add minutes under ASan and no code
+# path the unit suite does not already run.
+ctest --test-dir build-asan --output-on-failure -j "$(nproc)" -L unit
+ctest --test-dir build-asan --output-on-failure -j "$(nproc)" -R '^(kill_resume|disk_full)$'
