@@ -18,6 +18,7 @@ Exit status 1 when any run differs. Only the standard library is used.
 
 import argparse
 import csv
+import glob
 import json
 import os
 import random
@@ -148,7 +149,8 @@ def main():
                 if code != -signal.SIGKILL:
                     sys.exit(f"{run_dir}: expected death by SIGKILL, got exit {code}: {stderr}")
                 tally["kills"] += 1
-                if os.path.exists(os.path.join(run_dir, "checkpoint.bin.tmp")):
+                # Temporary files are named checkpoint.bin.tmp.PID (checkpoint.bin.tmp before).
+                if glob.glob(os.path.join(glob.escape(run_dir), "checkpoint.bin.tmp*")):
                     tally["kills_during_checkpoint_write"] += 1
             elif code == -send and not os.path.exists(os.path.join(run_dir, "checkpoint.bin")):
                 # Arrived before the handler was installed (start-up): the default action, nothing saved yet.

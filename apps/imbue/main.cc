@@ -254,16 +254,10 @@ int RunEval(const EvalArgs& args) {
       std::fprintf(stderr, "episode %d\n%s\n", episode, frame.c_str());
     };
   }
-  imbue::Characterization result;
-  if (baseline) {
-    std::vector<std::vector<double>> priors;
-    for (const imbue::AgentSpec& agent : config.agents) priors.push_back(agent.prior);
-    imbue::StatusOr<imbue::Characterization> measured = imbue::CharacterizeBaseline(priors, *config.env, options);
-    if (!measured.ok()) return Fail(measured.message());
-    result = std::move(*measured);
-  } else {
-    result = imbue::Characterize(*run->maddpg, *config.env, options);
-  }
+  const imbue::StatusOr<imbue::Characterization> measured =
+      imbue::EvaluateRun(config, run.ok() ? run->maddpg.get() : nullptr, options);
+  if (!measured.ok()) return Fail(measured.message());
+  const imbue::Characterization& result = *measured;
   if (trajectories.is_open()) {
     trajectories.flush();
     if (!trajectories) return Fail(fmt::format("{}: write failed", args.trajectories));

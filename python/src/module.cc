@@ -288,7 +288,6 @@ py::tuple Evaluate(const std::string& run_dir, const std::string& config_path, i
     throw py::value_error(fmt::format("episodes: expected 1 to 100000000, got {}", episodes));
   }
   const PolicyMode policy = Policy(policy_name);
-  const bool baseline = policy == PolicyMode::kRandom || policy == PolicyMode::kScripted;
   const std::shared_ptr<const PythonEnvDefinition> python_env = DefinitionFor(env_factory, max_steps);
   std::optional<AttachPythonEnv> attach;
   if (python_env) attach.emplace(python_env);
@@ -307,18 +306,12 @@ py::tuple Evaluate(const std::string& run_dir, const std::string& config_path, i
   options.gamma = used.algo.gamma;
   std::vector<std::string> episodes_json;
   if (trajectories) options.on_episode = [&](const nlohmann::json& t) { episodes_json.push_back(t.dump()); };
-  Characterization result;
+  StatusOr<Characterization> measured = Status::Error("not evaluated");
   {
     py::gil_scoped_release release;
-    if (baseline) {
-      std::vector<std::vector<double>> priors;
-      for (const AgentSpec& agent : used.agents) priors.push_back(agent.prior);
-      result = Unwrap(CharacterizeBaseline(priors, *used.env, options));
-    } else {
-      if (!run) throw ImbueError("a policy other than random or scripted needs a run directory");
-      result = Characterize(*run->maddpg, *used.env, options);
-    }
+    measured = EvaluateRun(used, run ? run->maddpg.get() : nullptr, options);
   }
+  const Characterization result = Unwrap(std::move(measured));
   return py::make_tuple(ToJson(result).dump(), episodes_json);
 }
 

@@ -420,4 +420,18 @@ StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir) {
   return run;
 }
 
+StatusOr<Characterization> EvaluateRun(const RunConfig& config, Maddpg* maddpg,
+                                       const EvaluationOptions& options) {
+  if (options.policy == PolicyMode::kRandom || options.policy == PolicyMode::kScripted) {
+    std::vector<std::vector<double>> priors;
+    for (const AgentSpec& agent : config.agents) priors.push_back(agent.prior);
+    return CharacterizeBaseline(priors, *config.env, options);
+  }
+  if (maddpg == nullptr) {
+    return Status::Error(fmt::format("the {} policy is a trained run's: it needs a run directory, not a config",
+                                     PolicyModeName(options.policy)));
+  }
+  return Characterize(*maddpg, *config.env, options);
+}
+
 }  // namespace imbue

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "imbue/algo/maddpg.h"
+#include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
 #include "imbue/core/status.h"
 #include "imbue/io/checkpoint.h"
@@ -74,6 +75,12 @@ struct LoadedRun {
   std::unique_ptr<Maddpg> maddpg;
 };
 StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir);
+
+// Characterizes a run's policy on config's environment and priors: the
+// model's (options.policy argmax or sample), or a baseline's (random,
+// scripted), which needs no model (maddpg may then be null).
+StatusOr<Characterization> EvaluateRun(const RunConfig& config, Maddpg* maddpg,
+                                       const EvaluationOptions& options);
 
 // The config a checkpoint's CONF section holds, as LoadRunDirectoryConfig reads
 // a config.toml. Errors name checkpoint_path.
