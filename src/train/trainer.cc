@@ -205,7 +205,7 @@ void Trainer::CaptureState(TrainerState* state) const {
   state->episode_returns = episode_returns_;
 }
 
-StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state) const {
+StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state, bool make_environments) const {
   const int n = config_.num_agents();
   const std::vector<nn::Mlp*> networks = maddpg_->Networks();
   const ReplayState& replay = state.replay;
@@ -272,24 +272,28 @@ StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state)
     return Status::Error(fmt::format("holds the state of a \"{}\" environment, the config trains on \"{}\"",
                                      state.env_kind, kind));
   }
-  // Loaded into fresh environments, so that a failure leaves the trainer's own untouched.
-  CheckedParts parts{config_.env->Make(), config_.env->Make(), noise_rng_, sample_rng_};
-  MultiAgentEnv* env = parts.env.get();
-  MultiAgentEnv* test_env = parts.test_env.get();
-  ByteReader environments(state.environments, state.environments_offset, "section ENVS");
-  IMBUE_RETURN_IF_ERROR(env->Load(environments).Prefixed("training environment"));
-  IMBUE_RETURN_IF_ERROR(test_env->Load(environments).Prefixed("testing environment"));
-  IMBUE_RETURN_IF_ERROR(environments.Finish().Prefixed("environments"));
+  CheckedParts parts{nullptr, nullptr, noise_rng_, sample_rng_};
+  if (make_environments) {
+    // Loaded into fresh environments, so that a failure leaves the trainer's own untouched.
+    parts.env = config_.env->Make();
+    parts.test_env = config_.env->Make();
+    ByteReader environments(state.environments, state.environments_offset, "section ENVS");
+    IMBUE_RETURN_IF_ERROR(parts.env->Load(environments).Prefixed("training environment"));
+    IMBUE_RETURN_IF_ERROR(parts.test_env->Load(environments).Prefixed("testing environment"));
+    IMBUE_RETURN_IF_ERROR(environments.Finish().Prefixed("environments"));
+  }
   if (!parts.noise.set_state(state.noise_rng) || !parts.sample.set_state(state.sample_rng)) {
     return Status::Error("an exploration or sampling generator's state is all zeros or holds a non-finite pending normal");
   }
   return parts;
 }
 
-Status Trainer::CheckState(const TrainerState& state) const { return CheckedState(state).status(); }
+Status Trainer::CheckState(const TrainerState& state) const {
+  return CheckedState(state, /*make_environments=*/false).status();
+}
 
 Status Trainer::RestoreState(const TrainerState& state) {
-  StatusOr<CheckedParts> checked = CheckedState(state);
+  StatusOr<CheckedParts> checked = CheckedState(state, /*make_environments=*/true);
   if (!checked.ok()) return checked.status();
   const int n = config_.num_agents();
   std::vector<nn::Mlp*> networks = maddpg_->Networks();

@@ -75,7 +75,10 @@ class Trainer {
   Status RestoreState(const TrainerState& state);
   // RestoreState's checks alone: what a checkpoint of state would be refused
   // for when read back. Checked before one is written, so that none is ever
-  // written that this binary then refuses.
+  // written that this binary then refuses. The environments' own bytes are
+  // left out: they come from the environment's Save, and checking them would
+  // make two environments per checkpoint (for a Python one, two calls of the
+  // user's factory).
   Status CheckState(const TrainerState& state) const;
 
   int iteration() const { return iteration_; }
@@ -90,12 +93,13 @@ class Trainer {
   RunConfig config_;
   std::unique_ptr<MultiAgentEnv> env_;
   std::unique_ptr<MultiAgentEnv> test_env_;
-  // What RestoreState applies once CheckedState has checked it.
+  // What RestoreState applies once CheckedState has checked it; the
+  // environments only where make_environments (null otherwise).
   struct CheckedParts {
     std::unique_ptr<MultiAgentEnv> env, test_env;
     Rng noise, sample;
   };
-  StatusOr<CheckedParts> CheckedState(const TrainerState& state) const;
+  StatusOr<CheckedParts> CheckedState(const TrainerState& state, bool make_environments) const;
   std::unique_ptr<Maddpg> maddpg_;
   ReplayBuffer replay_;
   Rng noise_rng_;
