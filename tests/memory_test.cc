@@ -126,16 +126,20 @@ TEST(MemoryEstimate, AConfigBeyondTheMachineIsRefusedNamingItsKeyAndWritesNothin
 
 TEST(MemoryEstimate, DryRunShowsEachPartWithItsKey) {
   TempDir dir;
-  const CliResult dry = RunCli({"train", kConfigs + "paper-single.toml", "--set", "replay.capacity=67108864",
+  // 4M transitions of a few tens of bytes: about 1 GiB with the checkpoint's
+  // copies, which any machine that runs the suite holds.
+  const CliResult dry = RunCli({"train", kConfigs + "paper-single.toml", "--set", "replay.capacity=4194304",
                                 "--dry-run"},
                                dir);
   ASSERT_EQ(dry.exit_code, 0) << dry.err;
   EXPECT_NE(dry.err.find("memory: about"), std::string::npos) << dry.err;
-  // The replay buffer leads, sized by its key: 64M transitions of a few tens of bytes.
+  // The largest part is listed first, sized by its key.
   const size_t first_part = dry.err.find('\n') + 1;
   const std::string largest = dry.err.substr(first_part, dry.err.find('\n', first_part) - first_part);
-  EXPECT_NE(largest.find("GiB"), std::string::npos) << dry.err;
   EXPECT_NE(largest.find("replay.capacity"), std::string::npos) << dry.err;
+  for (const char* part : {"replay buffer", "networks", "optimizer moments", "update batch", "checkpoint"}) {
+    EXPECT_NE(dry.err.find(part), std::string::npos) << part << " missing: " << dry.err;
+  }
   // stdout is still the config alone.
   EXPECT_TRUE(ParseRunConfig(dry.out, "dry-run output").ok());
 }
