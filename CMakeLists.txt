@@ -46,6 +46,11 @@ add_library(imbue
   src/env/spread/spread_config.cc
   src/env/spread/spread_analysis.cc
   src/env/spread/spread_scripted.cc
+  src/env/portfolio/market.cc
+  src/env/portfolio/accounting.cc
+  src/env/portfolio/portfolio.cc
+  src/env/portfolio/portfolio_config.cc
+  src/env/portfolio/portfolio_analysis.cc
   src/replay/replay_buffer.cc
   src/algo/exploration.cc
   src/algo/maddpg.cc

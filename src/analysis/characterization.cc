@@ -140,7 +140,7 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
   const EnvSpec& spec = env_definition.spec();
   const int n = spec.num_agents;
   const int m = spec.num_actions;
-  std::unique_ptr<MultiAgentEnv> env_owner = env_definition.Make();
+  std::unique_ptr<MultiAgentEnv> env_owner = env_definition.MakeForEvaluation();
   MultiAgentEnv& env = *env_owner;
   env.Reset(options.seed);
   AnalysisContext context;

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "imbue/env/grid/grid_config.h"
+#include "imbue/env/portfolio/portfolio_config.h"
 #include "imbue/env/spread/spread_config.h"
 
 namespace imbue {
@@ -18,7 +19,7 @@ struct Registry {
 
 Registry& TheRegistry() {
   // The built-in environments: one line each.
-  static Registry registry{{}, {GridEnvKind(), SpreadEnvKind()}};
+  static Registry registry{{}, {GridEnvKind(), SpreadEnvKind(), PortfolioEnvKind()}};
   return registry;
 }
 

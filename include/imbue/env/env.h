@@ -132,6 +132,10 @@ class EnvDefinition {
   virtual std::string ToToml() const = 0;
   // A new environment in its initial state (Reset(0) done).
   virtual std::unique_ptr<MultiAgentEnv> Make() const = 0;
+  // The environment evaluation runs on (`imbue eval`, Python's evaluate):
+  // where an environment keeps evaluation's episodes apart from training's (the
+  // portfolio's market paths), these; by default the same as Make.
+  virtual std::unique_ptr<MultiAgentEnv> MakeForEvaluation() const { return Make(); }
   // Whether Make works in this process: false for an environment that lives
   // outside imbue (a Python one) while it is not given, when only the model of
   // a run trained on it can be read and checked.

@@ -1,0 +1,353 @@
+#include "imbue/env/portfolio/market.h"
+
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <fmt/format.h>
+
+#include "imbue/io/files.h"
+
+namespace imbue {
+namespace {
+
+constexpr double kMonthsPerYear = 12.0;
+
+// A correlation matrix a config gave: K x K, symmetric, unit diagonal,
+// entries in [-1, 1], positive definite.
+Status CheckCorrelation(const std::vector<std::vector<double>>& rows, int k, const char* name, Eigen::MatrixXd* out) {
+  if (static_cast<int>(rows.size()) != k) {
+    return Status::Error(fmt::format("{}: needs {} rows (one per asset class), got {}", name, k, rows.size()));
+  }
+  out->resize(k, k);
+  for (int i = 0; i < k; ++i) {
+    if (static_cast<int>(rows[i].size()) != k) {
+      return Status::Error(fmt::format("{}: row {} needs {} entries, got {}", name, i + 1, k, rows[i].size()));
+    }
+    for (int j = 0; j < k; ++j) {
+      const double c = rows[i][j];
+      if (!std::isfinite(c) || c < -1.0 || c > 1.0) {
+        return Status::Error(fmt::format("{}: entry ({}, {}) is {}, not a correlation in [-1, 1]", name, i + 1, j + 1, c));
+      }
+      (*out)(i, j) = c;
+    }
+  }
+  for (int i = 0; i < k; ++i) {
+    if ((*out)(i, i) != 1.0) return Status::Error(fmt::format("{}: diagonal entry {} must be 1", name, i + 1));
+    for (int j = 0; j < i; ++j) {
+      if ((*out)(i, j) != (*out)(j, i)) {
+        return Status::Error(fmt::format("{}: not symmetric: ({}, {}) is {} but ({}, {}) is {}", name, i + 1, j + 1,
+                                         (*out)(i, j), j + 1, i + 1, (*out)(j, i)));
+      }
+    }
+  }
+  const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(*out).eigenvalues().minCoeff();
+  if (!(smallest > 1e-9)) {
+    return Status::Error(
+        fmt::format("{}: not positive definite (smallest eigenvalue {:.3g}): no joint distribution has these "
+                    "correlations",
+                    name, smallest));
+  }
+  return OkStatus();
+}
+
+Status CheckPerClass(const std::vector<double>& values, int k, const char* name, bool positive) {
+  if (static_cast<int>(values.size()) != k) {
+    return Status::Error(fmt::format("{}: needs {} values (one per asset class), got {}", name, k, values.size()));
+  }
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i]) || (positive && !(values[i] > 0))) {
+      return Status::Error(fmt::format("{}: value {} is {}, not a {}number", name, i + 1, values[i],
+                                       positive ? "positive " : "finite "));
+    }
+  }
+  return OkStatus();
+}
+
+Eigen::MatrixXd Covariance(const Eigen::VectorXd& volatility, const Eigen::MatrixXd& correlation) {
+  return volatility.asDiagonal() * correlation * volatility.asDiagonal();
+}
+
+}  // namespace
+
+MarketParameters DefaultMarketParameters() {
+  // Classes: cash, bonds, equities, property, crypto. Annualized log-return
+  // figures; docs/environments/portfolio.md gives the source of each.
+  MarketParameters p;
+  p.mean = {0.032, 0.045, 0.094, 0.085, 0.05};
+  p.volatility = {0.01, 0.077, 0.195, 0.18, 0.75};
+  p.correlation = {{1.0, 0.2, 0.0, 0.0, 0.0},
+                   {0.2, 1.0, 0.1, 0.2, 0.0},
+                   {0.0, 0.1, 1.0, 0.6, 0.3},
+                   {0.0, 0.2, 0.6, 1.0, 0.2},
+                   {0.0, 0.0, 0.3, 0.2, 1.0}};
+  // Stress: equities, property and crypto fall and swing twice as hard and
+  // move together; government bonds gain (the flight to quality) and
+  // decouple from equities.
+  p.stress_mean = {0.02, 0.06, -0.30, -0.30, -0.80};
+  p.stress_volatility_ratio = {1.0, 1.3, 2.0, 2.0, 1.6};
+  p.stress_correlation = {{1.0, 0.2, 0.0, 0.0, 0.0},
+                          {0.2, 1.0, -0.2, 0.0, -0.1},
+                          {0.0, -0.2, 1.0, 0.8, 0.5},
+                          {0.0, 0.0, 0.8, 1.0, 0.4},
+                          {0.0, -0.1, 0.5, 0.4, 1.0}};
+  p.calm_persistence = 0.98;
+  p.stress_persistence = 0.90;
+  p.tail_dof = 5;
+  return p;
+}
+
+double CalibratedMarket::stress_share() const {
+  const double leave_calm = 1.0 - calm_persistence;
+  const double leave_stress = 1.0 - stress_persistence;
+  return leave_calm / (leave_calm + leave_stress);
+}
+
+StatusOr<CalibratedMarket> CalibrateMarket(const MarketParameters& p) {
+  const int k = static_cast<int>(p.mean.size());
+  if (k < 1) return Status::Error("mean: needs one value per asset class");
+  IMBUE_RETURN_IF_ERROR(CheckPerClass(p.mean, k, "mean", false));
+  IMBUE_RETURN_IF_ERROR(CheckPerClass(p.volatility, k, "volatility", true));
+  IMBUE_RETURN_IF_ERROR(CheckPerClass(p.stress_mean, k, "stress_mean", false));
+  IMBUE_RETURN_IF_ERROR(CheckPerClass(p.stress_volatility_ratio, k, "stress_volatility_ratio", true));
+  Eigen::MatrixXd correlation, stress_correlation;
+  IMBUE_RETURN_IF_ERROR(CheckCorrelation(p.correlation, k, "correlation", &correlation));
+  IMBUE_RETURN_IF_ERROR(CheckCorrelation(p.stress_correlation, k, "stress_correlation", &stress_correlation));
+  for (const auto& [value, name] : {std::pair{p.calm_persistence, "calm_persistence"},
+                                    std::pair{p.stress_persistence, "stress_persistence"}}) {
+    if (!(value >= 0.0 && value < 1.0)) {
+      return Status::Error(fmt::format("{}: {} is not a probability in [0, 1)", name, value));
+    }
+  }
+  if (p.tail_dof != 0 && (p.tail_dof < 3 || p.tail_dof > 1000)) {
+    return Status::Error(fmt::format("tail_dof: {} degrees of freedom; give 3..1000 (0 for Gaussian returns): "
+                                     "below 3 a Student-t has no variance",
+                                     p.tail_dof));
+  }
+
+  CalibratedMarket market;
+  market.calm_persistence = p.calm_persistence;
+  market.stress_persistence = p.stress_persistence;
+  market.tail_dof = p.tail_dof;
+  const double pi_stress = market.stress_share();
+  const double pi_calm = 1.0 - pi_stress;
+
+  const Eigen::VectorXd mean = Eigen::Map<const Eigen::VectorXd>(p.mean.data(), k) / kMonthsPerYear;
+  const Eigen::VectorXd volatility =
+      Eigen::Map<const Eigen::VectorXd>(p.volatility.data(), k) / std::sqrt(kMonthsPerYear);
+  const Eigen::VectorXd ratio = Eigen::Map<const Eigen::VectorXd>(p.stress_volatility_ratio.data(), k);
+
+  // Means: pi_c mu_c + pi_s mu_s = mean.
+  market.stress.mean = Eigen::Map<const Eigen::VectorXd>(p.stress_mean.data(), k) / kMonthsPerYear;
+  market.calm.mean = (mean - pi_stress * market.stress.mean) / pi_calm;
+  const Eigen::VectorXd gap = market.calm.mean - market.stress.mean;
+
+  // Variances: v^2 = pi_c s_c^2 + pi_s (r s_c)^2 + pi_c pi_s gap^2.
+  market.calm.volatility.resize(k);
+  for (int i = 0; i < k; ++i) {
+    const double within = volatility(i) * volatility(i) - pi_calm * pi_stress * gap(i) * gap(i);
+    if (!(within > 0)) {
+      return Status::Error(fmt::format(
+          "stress_mean: class {}'s stress mean is so far from its long-run mean that switching regimes alone "
+          "exceeds its long-run volatility {}: bring them closer or raise the volatility",
+          i + 1, p.volatility[i]));
+    }
+    market.calm.volatility(i) = std::sqrt(within / (pi_calm + pi_stress * ratio(i) * ratio(i)));
+  }
+  market.stress.volatility = market.calm.volatility.cwiseProduct(ratio);
+
+  // Covariance: target = pi_c Sc + pi_s Ss + pi_c pi_s gap gap'; solve for the
+  // calm correlation, whose diagonal is 1 by the variances above.
+  market.stress.correlation = stress_correlation;
+  const Eigen::MatrixXd target = Covariance(volatility, correlation);
+  const Eigen::MatrixXd calm_covariance =
+      (target - pi_stress * Covariance(market.stress.volatility, stress_correlation) -
+       pi_calm * pi_stress * gap * gap.transpose()) /
+      pi_calm;
+  const Eigen::VectorXd inverse = market.calm.volatility.cwiseInverse();
+  market.calm.correlation = inverse.asDiagonal() * calm_covariance * inverse.asDiagonal();
+  market.calm.correlation.diagonal().setOnes();  // Exactly, not up to rounding.
+  const double smallest =
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(market.calm.correlation).eigenvalues().minCoeff();
+  if (!(smallest > 1e-9)) {
+    return Status::Error(fmt::format(
+        "correlation: with this stress regime no calm regime gives these long-run correlations (the calm "
+        "correlation would have eigenvalue {:.3g}): make stress_correlation closer to correlation",
+        smallest));
+  }
+  for (Regime* regime : {&market.calm, &market.stress}) {
+    regime->cholesky = Covariance(regime->volatility, regime->correlation).llt().matrixL();
+  }
+  return market;
+}
+
+MarketMoments LongRunMoments(const CalibratedMarket& market) {
+  const double pi_stress = market.stress_share();
+  const double pi_calm = 1.0 - pi_stress;
+  const Eigen::VectorXd gap = market.calm.mean - market.stress.mean;
+  MarketMoments moments;
+  moments.mean = pi_calm * market.calm.mean + pi_stress * market.stress.mean;
+  moments.covariance = pi_calm * Covariance(market.calm.volatility, market.calm.correlation) +
+                       pi_stress * Covariance(market.stress.volatility, market.stress.correlation) +
+                       pi_calm * pi_stress * gap * gap.transpose();
+  return moments;
+}
+
+RegimeMarket::RegimeMarket(const CalibratedMarket& market) : market_(&market), normals_(market.num_assets()) {}
+
+void RegimeMarket::Start(Rng& rng) { regime_ = rng.Uniform() < market_->stress_share() ? kStress : kCalm; }
+
+void RegimeMarket::Next(Rng& rng, std::span<double> log_returns) {
+  const double stay = regime_ == kCalm ? market_->calm_persistence : market_->stress_persistence;
+  if (rng.Uniform() >= stay) regime_ = regime_ == kCalm ? kStress : kCalm;
+  const Regime& regime = regime_ == kCalm ? market_->calm : market_->stress;
+  const int k = market_->num_assets();
+  for (int i = 0; i < k; ++i) normals_(i) = rng.Normal();
+  // A multivariate Student-t with unit covariance: one chi-square draw scales
+  // every class, so that a month of extreme moves is extreme for all of them
+  // (tail dependence), as in a crash.
+  double scale = 1.0;
+  if (market_->tail_dof > 0) {
+    const int dof = market_->tail_dof;
+    double chi_square = 0;
+    for (int d = 0; d < dof; ++d) {
+      const double z = rng.Normal();
+      chi_square += z * z;
+    }
+    scale = std::sqrt((dof - 2.0) / std::max(chi_square, 1e-300));
+  }
+  for (int i = 0; i < k; ++i) {
+    double value = regime.mean(i);
+    for (int j = 0; j <= i; ++j) value += regime.cholesky(i, j) * normals_(j) * scale;
+    log_returns[i] = value;
+  }
+}
+
+bool RegimeMarket::set_regime(int regime) {
+  if (regime != kCalm && regime != kStress) return false;
+  regime_ = regime;
+  return true;
+}
+
+int BlockSampler::Next(Rng& rng) {
+  if (remaining <= 0) {
+    row = begin + static_cast<int>(rng.UniformInt(static_cast<uint64_t>(end - begin - block_months + 1)));
+    remaining = block_months;
+  }
+  --remaining;
+  return row++;
+}
+
+namespace {
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  return s;
+}
+
+std::vector<std::string_view> SplitFields(std::string_view line) {
+  std::vector<std::string_view> fields;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = line.find(',', start);
+    fields.push_back(Trim(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start)));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return fields;
+}
+
+}  // namespace
+
+StatusOr<ReturnsTable> ParseReturnsCsv(std::string_view text, const std::string& source,
+                                       const std::vector<std::string>& asset_names) {
+  ReturnsTable table;
+  table.source = source;
+  table.num_assets = static_cast<int>(asset_names.size());
+  std::vector<int> columns;  // Per asset, its column.
+  size_t width = 0;
+  int line_number = 0;
+  size_t position = 0;
+  bool have_header = false;
+  while (position < text.size()) {
+    size_t end = text.find('\n', position);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view line = Trim(text.substr(position, end - position));
+    position = end + 1;
+    ++line_number;
+    if (line.empty() || line.front() == '#') continue;
+    if (line.find('\0') != std::string_view::npos) {
+      return Status::Error(fmt::format("{} line {}: holds a NUL byte: not a text table", source, line_number));
+    }
+    const std::vector<std::string_view> fields = SplitFields(line);
+    if (!have_header) {
+      have_header = true;
+      width = fields.size();
+      for (const std::string& name : asset_names) {
+        int found = -1;
+        for (size_t c = 0; c < fields.size(); ++c) {
+          if (fields[c] == name) {
+            if (found >= 0) {
+              return Status::Error(fmt::format("{} line {}: column \"{}\" appears twice", source, line_number, name));
+            }
+            found = static_cast<int>(c);
+          }
+        }
+        if (found < 0) {
+          std::string header;
+          for (std::string_view f : fields) header += (header.empty() ? "" : ", ") + std::string(f);
+          return Status::Error(fmt::format("{} line {}: no column for asset class \"{}\" (the header has: {})", source,
+                                           line_number, name, header));
+        }
+        columns.push_back(found);
+      }
+      continue;
+    }
+    if (fields.size() != width) {
+      return Status::Error(fmt::format("{} line {}: {} fields, the header has {}", source, line_number, fields.size(),
+                                       width));
+    }
+    for (int a = 0; a < table.num_assets; ++a) {
+      const std::string_view field = fields[columns[a]];
+      double value = 0;
+      const auto [end_ptr, error] = std::from_chars(field.data(), field.data() + field.size(), value);
+      if (field.empty() || error != std::errc() || end_ptr != field.data() + field.size() || !std::isfinite(value)) {
+        return Status::Error(fmt::format("{} line {}, column \"{}\": \"{}\" is not a finite number", source,
+                                         line_number, asset_names[a], field));
+      }
+      if (!(value > -1.0) || value > 10.0) {
+        return Status::Error(fmt::format(
+            "{} line {}, column \"{}\": a monthly return of {} is outside (-1, 10]: returns are decimal "
+            "fractions (0.012 for 1.2%), and no class loses everything in a month",
+            source, line_number, asset_names[a], value));
+      }
+      table.gross.push_back(1.0 + value);
+    }
+    table.lines.push_back(line_number);
+    ++table.rows;
+  }
+  if (!have_header) return Status::Error(fmt::format("{}: empty: expected a header naming the asset classes", source));
+  if (table.rows == 0) return Status::Error(fmt::format("{}: a header but no rows of returns", source));
+  return table;
+}
+
+StatusOr<std::string> ReadReturnsFile(const std::string& path) {
+  std::error_code error;
+  const uintmax_t size = std::filesystem::file_size(path, error);
+  if (!error && size > kMaxReturnsTableBytes) {
+    return Status::Error(fmt::format("{}: {} bytes, more than a returns table may hold ({} MiB)", path, size,
+                                     kMaxReturnsTableBytes >> 20));
+  }
+  return ReadFile(path);
+}
+
+StatusOr<ReturnsTable> ReadReturnsCsv(const std::string& path, const std::vector<std::string>& asset_names) {
+  const StatusOr<std::string> text = ReadReturnsFile(path);
+  if (!text.ok()) return text.status();
+  return ParseReturnsCsv(*text, path, asset_names);
+}
+
+}  // namespace imbue

@@ -1,0 +1,374 @@
+#include "imbue/env/portfolio/portfolio_config.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "imbue/io/checkpoint.h"
+#include "imbue/io/files.h"
+
+namespace imbue {
+namespace {
+
+constexpr int kMaxLookback = 24;
+constexpr int kMaxNotice = 24;
+
+bool ParseMode(const std::string& name, PortfolioMode* mode) {
+  if (name == "advisors") *mode = PortfolioMode::kAdvisors;
+  else if (name == "household") *mode = PortfolioMode::kHousehold;
+  else return false;
+  return true;
+}
+const char* ModeName(PortfolioMode mode) { return mode == PortfolioMode::kHousehold ? "household" : "advisors"; }
+
+int AssetIndex(const PortfolioConfig& config, const std::string& name) {
+  const auto it = std::find(config.assets.begin(), config.assets.end(), name);
+  return it == config.assets.end() ? -1 : static_cast<int>(it - config.assets.begin());
+}
+
+std::vector<std::vector<double>> ReadMatrix(TableReader& reader, const std::string& key, size_t k,
+                                            const std::vector<std::vector<double>>& fallback) {
+  const toml::node* node = reader.Find(key);
+  if (node == nullptr) return fallback;
+  const std::string expected = fmt::format("a {} x {} array of arrays of numbers (one row per asset class)", k, k);
+  if (!node->is_array() || node->as_array()->size() != k) reader.Fail(key, *node, expected);
+  std::vector<std::vector<double>> rows;
+  for (const toml::node& row : *node->as_array()) rows.push_back(reader.Numbers(key, row, k));
+  return rows;
+}
+
+std::vector<double> ReadPerClass(TableReader& reader, const std::string& key, size_t k,
+                                 const std::vector<double>& fallback) {
+  const toml::node* node = reader.Find(key);
+  return node == nullptr ? fallback : reader.Numbers(key, *node, k);
+}
+
+MarketParameters ReadMarket(TableReader& env, const PortfolioConfig& config) {
+  const size_t k = static_cast<size_t>(config.num_assets());
+  const bool default_assets = config.assets == PortfolioConfig{}.assets;
+  // The defaults describe the five default classes; other classes need their own.
+  MarketParameters market = DefaultMarketParameters();
+  if (!default_assets) market = MarketParameters{};
+  const toml::table* table = env.Table("market");
+  if (table == nullptr) {
+    if (!default_assets) {
+      throw ConfigError(fmt::format(
+          "'env.market': the asset classes are not imbue's five defaults, so the simulator needs their figures: "
+          "give [env.market] mean, volatility, correlation, stress_mean, stress_volatility_ratio and "
+          "stress_correlation for the {} classes, or env.returns_csv",
+          k));
+    }
+    return market;
+  }
+  TableReader reader(*table, env.KeyPath("market"));
+  market.mean = ReadPerClass(reader, "mean", k, market.mean);
+  market.volatility = ReadPerClass(reader, "volatility", k, market.volatility);
+  market.correlation = ReadMatrix(reader, "correlation", k, market.correlation);
+  market.stress_mean = ReadPerClass(reader, "stress_mean", k, market.stress_mean);
+  market.stress_volatility_ratio = ReadPerClass(reader, "stress_volatility_ratio", k, market.stress_volatility_ratio);
+  market.stress_correlation = ReadMatrix(reader, "stress_correlation", k, market.stress_correlation);
+  reader.Real("calm_persistence", &market.calm_persistence, 0.0, 1.0, false, true);
+  reader.Real("stress_persistence", &market.stress_persistence, 0.0, 1.0, false, true);
+  reader.Int("tail_dof", &market.tail_dof, 0, 1000);
+  reader.RejectUnknownKeys();
+  return market;
+}
+
+CustomerConfig ReadCustomer(TableReader& reader) {
+  CustomerConfig c;
+  reader.String("name", &c.name);
+  reader.Real("initial_wealth", &c.initial_wealth, 0.0, kMaxPortfolioMoney);
+  reader.Real("income", &c.income, 0.0, kMaxPortfolioMoney);
+  reader.Real("goal", &c.goal, 0.0, kMaxPortfolioMoney, true);
+  reader.Choice("spending", &c.spending, ParseSpendingKind, {"steady", "seasonal", "irregular"});
+  reader.Real("spending_amount", &c.spending_amount, 0.0, kMaxPortfolioMoney);
+  reader.Real("seasonal_amplitude", &c.seasonal_amplitude, 0.0, 1.0);
+  reader.Int("seasonal_peak_month", &c.seasonal_peak_month, 1, 12);
+  reader.Real("purchase_probability", &c.purchase_probability, 0.0, 1.0);
+  reader.Real("purchase_size", &c.purchase_size, 0.0, kMaxPortfolioMoney);
+  reader.Real("purchase_spread", &c.purchase_spread, 0.0, 3.0);
+  reader.Real("risk_aversion", &c.risk_aversion, 0.0, 20.0, true);
+  reader.Real("unmet_penalty", &c.unmet_penalty, 0.0, 1e6);
+  reader.RejectUnknownKeys();
+  return c;
+}
+
+std::vector<CustomerConfig> ReadCustomers(TableReader& env, const PortfolioConfig& config) {
+  const int portfolios = config.num_portfolios();
+  const toml::node* node = env.Find("customers");
+  if (node == nullptr) return std::vector<CustomerConfig>(static_cast<size_t>(portfolios));
+  if (!node->is_array_of_tables()) env.Fail("customers", *node, "an array of tables [[env.customers]]");
+  const toml::array& array = *node->as_array();
+  const int given = static_cast<int>(array.size());
+  if (given != portfolios && !(given == 1 && config.mode == PortfolioMode::kAdvisors)) {
+    env.Fail("customers", *node,
+             config.mode == PortfolioMode::kHousehold
+                 ? fmt::format("one [[env.customers]] table (a household is one customer), got {}", given)
+                 : fmt::format("one [[env.customers]] table per agent ({}), or one for all, got {}", portfolios, given));
+  }
+  std::vector<CustomerConfig> customers;
+  for (int i = 0; i < given; ++i) {
+    TableReader reader(*array[static_cast<size_t>(i)].as_table(), fmt::format("{}[{}]", env.KeyPath("customers"), i));
+    customers.push_back(ReadCustomer(reader));
+  }
+  customers.resize(static_cast<size_t>(portfolios), customers.front());
+  return customers;
+}
+
+void ReadTable(TableReader& reader, PortfolioConfig& config) {
+  const toml::node* node = reader.Find("returns_csv");
+  const std::string key = reader.KeyPath("returns_csv");
+  const StatusOr<std::string> text = ReadReturnsFile(config.returns_csv);
+  if (!text.ok()) throw ConfigError(fmt::format("'{}'{}: {}", key, Where(*node), text.status().message()));
+  const std::string hash = fmt::format("{:016x}", CheckpointHash(*text));
+  std::string expected_hash;
+  reader.String("returns_csv_xxh64", &expected_hash);
+  if (!expected_hash.empty() && expected_hash != hash) {
+    throw ConfigError(fmt::format(
+        "'{}': {} has changed since this config was written (xxh64 {}, now {}): a run trained on one table "
+        "cannot be continued or evaluated on another",
+        reader.KeyPath("returns_csv_xxh64"), config.returns_csv, expected_hash, hash));
+  }
+  StatusOr<ReturnsTable> table = ParseReturnsCsv(*text, config.returns_csv, config.assets);
+  if (!table.ok()) throw ConfigError(fmt::format("'{}': {}", key, table.status().message()));
+  config.table = std::make_shared<const ReturnsTable>(std::move(*table));
+  config.table_hash = hash;
+  const int training = config.training_rows();
+  const int evaluation = config.table->rows - training;
+  if (training < config.block_months || evaluation < config.block_months) {
+    throw ConfigError(fmt::format(
+        "'{}': {} has {} months: {} for training and {} for evaluation (env.evaluation_fraction {}), and each "
+        "needs at least one block of env.block_months = {}",
+        key, config.returns_csv, config.table->rows, training, evaluation, config.evaluation_fraction,
+        config.block_months));
+  }
+}
+
+}  // namespace
+
+PortfolioConfig ReadPortfolioConfig(TableReader& reader, int num_agents) {
+  PortfolioConfig config;
+  config.num_agents = num_agents;
+  reader.Choice("mode", &config.mode, ParseMode, {"advisors", "household"});
+  if (const toml::node* node = reader.Find("assets")) {
+    config.assets = reader.Strings("assets", *node, 0);
+    if (config.assets.size() < 2 || config.assets.size() > static_cast<size_t>(kMaxPortfolioAssets)) {
+      reader.Fail("assets", *node, fmt::format("2..{} asset class names", kMaxPortfolioAssets));
+    }
+    for (size_t i = 0; i < config.assets.size(); ++i) {
+      const std::string& name = config.assets[i];
+      if (name.empty() || name.size() > 64 || name.find_first_of(",\"\n\r\t") != std::string::npos) {
+        reader.Fail("assets", *node, fmt::format("names of 1..64 characters without commas, quotes or line breaks, "
+                                                 "got \"{}\"", name));
+      }
+      if (std::find(config.assets.begin(), config.assets.begin() + static_cast<ptrdiff_t>(i), name) !=
+          config.assets.begin() + static_cast<ptrdiff_t>(i)) {
+        reader.Fail("assets", *node, fmt::format("distinct names, \"{}\" appears twice", name));
+      }
+    }
+  }
+  if (config.mode == PortfolioMode::kHousehold && num_agents < 2) {
+    throw ConfigError(fmt::format("'{}': a household is managed by two or more advisors; this config has {} agent",
+                                  reader.KeyPath("mode"), num_agents));
+  }
+  const size_t k = config.assets.size();
+  reader.Int("horizon_months", &config.horizon_months, 1, kMaxPortfolioHorizon);
+  reader.Int("return_lookback", &config.return_lookback, 0, kMaxLookback);
+  reader.Int("spending_notice", &config.spending_notice, 1, kMaxNotice);
+  reader.Real("rebalance_fraction", &config.rebalance_fraction, 0.0, 1.0);
+
+  config.initial_weights.assign(k, 0.0);
+  config.initial_weights[0] = 1.0;
+  if (const toml::node* node = reader.Find("initial_weights")) {
+    config.initial_weights = reader.Numbers("initial_weights", *node, k);
+    double total = 0;
+    for (double w : config.initial_weights) {
+      if (!(w >= 0.0 && w <= 1.0)) reader.Fail("initial_weights", *node, "weights in [0, 1]");
+      total += w;
+    }
+    if (std::abs(total - 1.0) > 1e-9) {
+      reader.Fail("initial_weights", *node, fmt::format("weights summing to 1, got {}", total));
+    }
+  }
+
+  if (const toml::node* node = reader.Find("liquidity_order")) {
+    for (const std::string& name : reader.Strings("liquidity_order", *node, 0)) {
+      const int index = AssetIndex(config, name);
+      if (index < 0) reader.Fail("liquidity_order", *node, fmt::format("names from env.assets, got \"{}\"", name));
+      if (std::find(config.liquidity_order.begin(), config.liquidity_order.end(), index) !=
+          config.liquidity_order.end()) {
+        reader.Fail("liquidity_order", *node, fmt::format("each class at most once, \"{}\" appears twice", name));
+      }
+      config.liquidity_order.push_back(index);
+    }
+  } else {
+    for (size_t j = 0; j < k; ++j) {
+      if (config.assets[j] != "property") config.liquidity_order.push_back(static_cast<int>(j));
+    }
+  }
+
+  config.customers = ReadCustomers(reader, config);
+
+  reader.String("returns_csv", &config.returns_csv);
+  reader.Int("block_months", &config.block_months, 1, kMaxPortfolioHorizon);
+  reader.Real("evaluation_fraction", &config.evaluation_fraction, 0.0, 1.0, true, true);
+  if (!config.returns_csv.empty()) {
+    if (reader.table().contains("market")) {
+      throw ConfigError(fmt::format("'{}': give either a returns table (env.returns_csv) or the simulator's "
+                                    "parameters, not both",
+                                    reader.KeyPath("market")));
+    }
+    ReadTable(reader, config);
+  } else {
+    std::string unused;
+    reader.String("returns_csv_xxh64", &unused);
+    if (!unused.empty()) {
+      throw ConfigError(fmt::format("'{}': a table's hash without env.returns_csv", reader.KeyPath("returns_csv_xxh64")));
+    }
+    config.market = ReadMarket(reader, config);
+    StatusOr<CalibratedMarket> calibrated = CalibrateMarket(config.market);
+    if (!calibrated.ok()) {
+      const std::string& message = calibrated.status().message();
+      const size_t colon = message.find(':');
+      throw ConfigError(fmt::format("'{}.{}':{}", reader.KeyPath("market"), message.substr(0, colon),
+                                    message.substr(colon + 1)));
+    }
+    config.calibrated = std::make_shared<const CalibratedMarket>(std::move(*calibrated));
+  }
+  return config;
+}
+
+std::string PortfolioDefinition::ToToml() const {
+  const PortfolioConfig& c = config_;
+  std::string out;
+  auto line = [&out](const std::string& key, const std::string& value) { out += key + " = " + value + "\n"; };
+  auto strings = [](const std::vector<std::string>& values) {
+    std::string text = "[";
+    for (size_t i = 0; i < values.size(); ++i) text += (i > 0 ? ", " : "") + TomlString(values[i]);
+    return text + "]";
+  };
+  auto matrix = [](const std::vector<std::vector<double>>& rows) {
+    std::string text = "[";
+    for (size_t i = 0; i < rows.size(); ++i) text += (i > 0 ? ", " : "") + TomlReals(rows[i]);
+    return text + "]";
+  };
+  line("mode", TomlString(ModeName(c.mode)));
+  line("assets", strings(c.assets));
+  line("horizon_months", std::to_string(c.horizon_months));
+  line("return_lookback", std::to_string(c.return_lookback));
+  line("spending_notice", std::to_string(c.spending_notice));
+  line("rebalance_fraction", TomlReal(c.rebalance_fraction));
+  line("initial_weights", TomlReals(c.initial_weights));
+  std::vector<std::string> liquid;
+  for (int j : c.liquidity_order) liquid.push_back(c.assets[j]);
+  line("liquidity_order", strings(liquid));
+  if (c.table) {
+    line("returns_csv", TomlString(c.returns_csv));
+    line("returns_csv_xxh64", TomlString(c.table_hash));
+    line("block_months", std::to_string(c.block_months));
+    line("evaluation_fraction", TomlReal(c.evaluation_fraction));
+  } else {
+    out += "\n[env.market]\n";
+    line("mean", TomlReals(c.market.mean));
+    line("volatility", TomlReals(c.market.volatility));
+    line("correlation", matrix(c.market.correlation));
+    line("stress_mean", TomlReals(c.market.stress_mean));
+    line("stress_volatility_ratio", TomlReals(c.market.stress_volatility_ratio));
+    line("stress_correlation", matrix(c.market.stress_correlation));
+    line("calm_persistence", TomlReal(c.market.calm_persistence));
+    line("stress_persistence", TomlReal(c.market.stress_persistence));
+    line("tail_dof", std::to_string(c.market.tail_dof));
+  }
+  for (const CustomerConfig& customer : c.customers) {
+    out += "\n[[env.customers]]\n";
+    line("name", TomlString(customer.name));
+    line("initial_wealth", TomlReal(customer.initial_wealth));
+    line("income", TomlReal(customer.income));
+    line("goal", TomlReal(customer.goal));
+    line("spending", TomlString(SpendingKindName(customer.spending)));
+    line("spending_amount", TomlReal(customer.spending_amount));
+    line("seasonal_amplitude", TomlReal(customer.seasonal_amplitude));
+    line("seasonal_peak_month", std::to_string(customer.seasonal_peak_month));
+    line("purchase_probability", TomlReal(customer.purchase_probability));
+    line("purchase_size", TomlReal(customer.purchase_size));
+    line("purchase_spread", TomlReal(customer.purchase_spread));
+    line("risk_aversion", TomlReal(customer.risk_aversion));
+    line("unmet_penalty", TomlReal(customer.unmet_penalty));
+  }
+  return out;
+}
+
+std::unique_ptr<MultiAgentEnv> PortfolioDefinition::Make() const {
+  return std::make_unique<PortfolioEnv>(config_, /*evaluation=*/false);
+}
+
+std::unique_ptr<MultiAgentEnv> PortfolioDefinition::MakeForEvaluation() const {
+  return std::make_unique<PortfolioEnv>(config_, /*evaluation=*/true);
+}
+
+std::unique_ptr<EpisodeAnalyzer> PortfolioDefinition::MakeAnalyzer(const AnalysisContext& context) const {
+  return MakePortfolioAnalyzer(config_, context);
+}
+
+StatusOr<std::string> PortfolioDefinition::OracleReport(const AnalysisContext& context) const {
+  const PortfolioConfig& c = config_;
+  std::string out;
+  if (c.calibrated) {
+    const MarketMoments moments = LongRunMoments(*c.calibrated);
+    out += fmt::format("market: two regimes, stress {:.1f}% of months (mean spell {:.1f} months), Student-t tails "
+                       "with {} degrees of freedom\n",
+                       100.0 * c.calibrated->stress_share(), 1.0 / (1.0 - c.market.stress_persistence),
+                       c.market.tail_dof);
+    out += "  class         long-run log return   volatility   calm mean/vol     stress mean/vol   (annualized)\n";
+    for (int j = 0; j < c.num_assets(); ++j) {
+      out += fmt::format("  {:<12}  {:>8.2f}%            {:>7.2f}%     {:>6.2f}% {:>6.2f}%   {:>6.2f}% {:>6.2f}%\n",
+                         c.assets[j], 1200.0 * moments.mean(j), 100.0 * std::sqrt(12.0 * moments.covariance(j, j)),
+                         1200.0 * c.calibrated->calm.mean(j), 100.0 * std::sqrt(12.0) * c.calibrated->calm.volatility(j),
+                         1200.0 * c.calibrated->stress.mean(j),
+                         100.0 * std::sqrt(12.0) * c.calibrated->stress.volatility(j));
+    }
+  } else {
+    out += fmt::format("market: {} ({} months: {} for training, {} for evaluation, blocks of {})\n", c.returns_csv,
+                       c.table->rows, c.training_rows(), c.table->rows - c.training_rows(), c.block_months);
+  }
+  // Each prior as a fixed mix: its long-run log growth and volatility, when the market is the simulator.
+  for (size_t i = 0; i < context.priors.size(); ++i) {
+    const std::vector<double>& prior = context.priors[i];
+    std::string mix;
+    for (int j = 0; j < c.num_assets(); ++j) {
+      if (prior[j] > 0) mix += fmt::format("{}{} {:.0f}%", mix.empty() ? "" : ", ", c.assets[j], 100.0 * prior[j]);
+    }
+    out += fmt::format("agent {}: prior as a fixed mix: {}", i, mix);
+    if (c.calibrated) {
+      const MarketMoments moments = LongRunMoments(*c.calibrated);
+      // A fixed mix's monthly gross return is sum_j w_j exp(x_j); its log
+      // growth is approximated to second order from the log-return moments.
+      Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(prior.data(), c.num_assets());
+      const Eigen::VectorXd arithmetic =
+          (moments.mean + 0.5 * moments.covariance.diagonal()).array().exp().matrix() - Eigen::VectorXd::Ones(w.size());
+      const double mean = w.dot(arithmetic);
+      const double variance = w.dot(moments.covariance * w);
+      out += fmt::format(": about {:.2f}% log growth a year, {:.1f}% volatility", 1200.0 * (mean - 0.5 * variance),
+                         100.0 * std::sqrt(12.0 * variance));
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+EnvKind PortfolioEnvKind() {
+  return {"portfolio",
+          "investment advisors whose customers have spending personalities: each month each agent picks an asset "
+          "class",
+          [](TableReader& reader, int num_agents) -> std::shared_ptr<const EnvDefinition> {
+            return std::make_shared<PortfolioDefinition>(ReadPortfolioConfig(reader, num_agents));
+          }};
+}
+
+const PortfolioConfig* PortfolioConfigOf(const EnvDefinition& definition) {
+  const auto* portfolio = dynamic_cast<const PortfolioDefinition*>(&definition);
+  return portfolio != nullptr ? &portfolio->config() : nullptr;
+}
+
+}  // namespace imbue
