@@ -92,6 +92,8 @@ imbue_test_program(imbue_spread_tests "SpreadLearning.*" spread_test.cc spread_l
 # The bit-for-bit checks of spread's arithmetic recompute it here: unfused, as the environment is.
 set_source_files_properties(spread_test.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
+imbue_test_program(imbue_portfolio_tests "PortfolioLearning.*" portfolio_test.cc portfolio_learning_test.cc)
+
 # imbue sweep and imbue report end to end: exactly-once points, kill and
 # restart, a failing point, a Slurm array task, the report, and mpirun where
 # the build has MPI.

@@ -72,6 +72,12 @@ double PenaltyByDefinition(RegularizerKind kind, const Md& mu, const Vd& prior, 
       for (int s = 0; s < mu.cols(); ++s)
         for (int j = 0; j < mu.rows(); ++j) total += mu(j, s) * std::log(mu(j, s) / std::max(prior(j), floor));
       return total / b;
+    case RegularizerKind::kMaskedKl:
+      // The per-state KL over what the mask leaves (a masked mu is exactly 0: 0 log 0 = 0).
+      for (int s = 0; s < mu.cols(); ++s)
+        for (int j = 0; j < mu.rows(); ++j)
+          if (mu(j, s) > 0) total += mu(j, s) * std::log(mu(j, s) / std::max(prior(j), floor));
+      return total / b;
     case RegularizerKind::kMasking:
       return 0;  // Masking removes actions from the softmax; it has no penalty.
     case RegularizerKind::kEntropy:
@@ -117,6 +123,8 @@ struct ActorSetup {
 void CheckActorLoss(RegularizerKind kind, int agent, double lambda, unsigned seed) {
   SCOPED_TRACE(::testing::Message() << RegularizerKindName(kind) << ", agent " << agent << ", lambda " << lambda);
   ActorSetup s(seed);
+  // The masking kinds' actors give the prior's forbidden action exactly 0.
+  if (kind == RegularizerKind::kMaskedKl || kind == RegularizerKind::kMasking) s.actor.SetOutputMask({0, 1, 1});
   const Eigen::Index action_row = ActorSetup::kAgents * ActorSetup::kObs + agent * ActorSetup::kActions;
   const Md observation = s.AgentObservation(agent);
   const double floor = 1e-3;
@@ -177,6 +185,11 @@ TEST(ActorLoss, PerStateL2GradientMatchesFiniteDifferences) {
 TEST(ActorLoss, PerStateKlGradientMatchesFiniteDifferences) {
   CheckActorLoss(RegularizerKind::kPerStateKl, 1, 2.0, 14);
   CheckActorLoss(RegularizerKind::kPerStateKl, 0, 0.5, 15);
+}
+
+TEST(ActorLoss, MaskedKlGradientMatchesFiniteDifferences) {
+  CheckActorLoss(RegularizerKind::kMaskedKl, 1, 2.0, 19);
+  CheckActorLoss(RegularizerKind::kMaskedKl, 0, 0.5, 20);
 }
 
 TEST(ActorLoss, EntropyGradientMatchesFiniteDifferences) {

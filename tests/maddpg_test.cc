@@ -220,7 +220,7 @@ TEST(Maddpg, TwoAgentUpdateIsAlgorithmOneForEachAgent) {
 TEST(Maddpg, SplitBatchUpdateMatchesTheWholeBatch) {
   for (const RegularizerKind regularizer :
        {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl,
-        RegularizerKind::kEntropy}) {
+        RegularizerKind::kEntropy, RegularizerKind::kMaskedKl}) {
     for (const int agents : {1, 2}) {
       for (const int threads : {2, 3}) {
         for (const double clip : {0.0, 0.05}) {
@@ -323,6 +323,31 @@ TEST(Maddpg, MaskingRemovesForbiddenActionsFromEveryActor) {
     config.regularizer = RegularizerKind::kPerStateL2;
     Maddpg plain(config, {AgentSpec{{0.0, 0.6, 0.4}, 2.0}, AgentSpec{{0.4, 0.6, 0.0}, 2.0}}, 2, 3, 5);
     EXPECT_GT(plain.agent(0).actor.Forward(x.topRows(2)).row(0).minCoeff(), 0.0f);
+  }
+}
+
+// masked_kl: the mask of masking, and the per-state KL's pull among the
+// allowed actions, which masking alone does not have: with a prior of 0.9
+// and 0.1 on the allowed two, the policy comes to favour the first in every
+// state, and the forbidden one stays at exactly 0.
+TEST(Maddpg, MaskedKlForbidsExactlyAndPullsTheRestTowardThePrior) {
+  for (const RegularizerKind kind : {RegularizerKind::kMaskedKl, RegularizerKind::kMasking}) {
+    MaddpgConfig config = Config();
+    config.regularizer = kind;
+    Maddpg maddpg(config, {AgentSpec{{0.0, 0.9, 0.1}, 50.0}}, 2, 3, 5);
+    const ReplayBatch batch = Batch(1, 2, 16, 4);
+    std::vector<AgentUpdateStats> stats;
+    for (int u = 0; u < 300; ++u) maddpg.Update(batch, stats);
+    const Eigen::MatrixXf x = 3.0f * Eigen::MatrixXf::Random(2, 64);
+    const Eigen::MatrixXf mu = maddpg.agent(0).actor.Forward(x);
+    EXPECT_EQ(mu.row(0).cwiseAbs().maxCoeff(), 0.0f);
+    if (kind == RegularizerKind::kMaskedKl) {
+      EXPECT_GT(stats[0].regularizer_loss, 0.0);
+      EXPECT_GT((mu.row(1) - mu.row(2)).minCoeff(), 0.3f) << mu;
+      EXPECT_NEAR(mu.row(1).mean(), 0.9f, 0.1f);
+    } else {
+      EXPECT_EQ(stats[0].regularizer_loss, 0.0);
+    }
   }
 }
 

@@ -26,6 +26,7 @@ const char* RegularizerKindName(RegularizerKind kind) {
     case RegularizerKind::kPerStateKl: return "per_state_kl";
     case RegularizerKind::kEntropy: return "entropy";
     case RegularizerKind::kMasking: return "masking";
+    case RegularizerKind::kMaskedKl: return "masked_kl";
   }
   return "?";
 }
@@ -33,7 +34,7 @@ const char* RegularizerKindName(RegularizerKind kind) {
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind) {
   for (RegularizerKind k : {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
                             RegularizerKind::kPerStateKl, RegularizerKind::kEntropy,
-                            RegularizerKind::kMasking}) {
+                            RegularizerKind::kMasking, RegularizerKind::kMaskedKl}) {
     if (name == RegularizerKindName(k)) {
       *kind = k;
       return true;
@@ -94,7 +95,9 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
     agent.prior.resize(num_actions);
     for (int j = 0; j < num_actions; ++j) agent.prior(j) = static_cast<float>(spec.prior[j]);
     agent.actor = nn::Mlp(actor_shape, init_rng);
-    if (config.regularizer == RegularizerKind::kMasking) agent.actor.SetOutputMask(AllowedActions(spec.prior));
+    if (config.regularizer == RegularizerKind::kMasking || config.regularizer == RegularizerKind::kMaskedKl) {
+      agent.actor.SetOutputMask(AllowedActions(spec.prior));
+    }
     agent.critic = nn::Mlp(critic_shape, init_rng);
     agent.target_actor = agent.actor;  // theta' <- theta
     agent.target_critic = agent.critic;

@@ -109,7 +109,7 @@ void ReadAlgo(const toml::table& table, RunConfig& config) {
   reader.Float("tau", &algo.tau, 0.0, 1.0, /*open_min=*/true);
   reader.Float("lambda", &config.default_lambda, 0.0, 1e9);
   reader.Choice("regularizer", &algo.regularizer, ParseRegularizerKind,
-                {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy", "masking"});
+                {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy", "masking", "masked_kl"});
   reader.Float("kl_floor", &algo.kl_floor, 0.0, 1.0, /*open_min=*/true, /*open_max=*/true);
   reader.Choice("other_actions", &algo.other_actions, ParseOtherActions, {"current", "replay"});
   reader.Int("hidden_width", &algo.hidden_width, 1, 65536);

@@ -32,6 +32,11 @@ enum class RegularizerKind {
   // never executes them). No penalty: lambda has no effect, and the prior's
   // preference among the allowed actions is not expressed.
   kMasking,
+  // Both: the actions whose prior is 0 are masked out of the softmax as for
+  // kMasking (never taken, by argmax or by sampling), and the per-state KL
+  // pulls the allowed ones toward the prior's preferences among them. For a
+  // prior that is a hard rule plus a taste: "never crypto; property 40%".
+  kMaskedKl,
 };
 
 const char* RegularizerKindName(RegularizerKind kind);
@@ -73,7 +78,10 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
       if (gradient != nullptr) *gradient = (S(2) * inv_m * inv_b) * (mu.colwise() - prior);
       return inv_m * inv_b * (mu.colwise() - prior).squaredNorm();
     }
-    case RegularizerKind::kPerStateKl: {
+    case RegularizerKind::kPerStateKl:
+    case RegularizerKind::kMaskedKl: {
+      // Under the mask a forbidden action's mu is exactly 0: its term is 0,
+      // and the masked softmax passes its gradient entry nothing.
       // L = (1/B) sum_jb mu_jb log(mu_jb / q_j);  dL/dmu_jb = (1/B)(log(mu_jb / q_j) + 1)
       S log_q[kMaxActions];
       for (Eigen::Index j = 0; j < actions; ++j) log_q[j] = std::log(std::max(prior(j), kl_floor));

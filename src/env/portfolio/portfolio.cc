@@ -173,8 +173,10 @@ void PortfolioEnv::Step(std::span<const int> actions) {
 
   DrawMonth(log_scratch_);
   for (int j = 0; j < k; ++j) last_gross_[j] = std::exp(log_scratch_[j]);
-  std::copy_backward(history_.begin(), history_.end() - k, history_.end());
-  std::copy(log_scratch_.begin(), log_scratch_.end(), history_.begin());
+  if (!history_.empty()) {
+    std::copy_backward(history_.begin(), history_.end() - k, history_.end());
+    std::copy(log_scratch_.begin(), log_scratch_.end(), history_.begin());
+  }
 
   const int notice = config_.spending_notice;
   for (int p = 0; p < config_.num_portfolios(); ++p) {
@@ -299,7 +301,9 @@ Status PortfolioEnv::RestoreState(const PortfolioState& s) {
   upcoming_ = s.upcoming;
   rewards_ = s.rewards;
   for (size_t i = 0; i < rewards_.size(); ++i) rewards_float_[i] = static_cast<float>(rewards_[i]);
-  for (int j = 0; j < config_.num_assets(); ++j) last_gross_[j] = std::exp(history_[j]);
+  // The last month's returns are the history's first row; without a history
+  // they are not kept (only the evaluation hooks read them, after a Step).
+  for (int j = 0; j < config_.num_assets(); ++j) last_gross_[j] = history_.empty() ? 1.0 : std::exp(history_[j]);
   WriteObservations();
   return OkStatus();
 }

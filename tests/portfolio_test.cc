@@ -1,0 +1,624 @@
+// The portfolio environment: its market simulator against its parameters
+// (statistically, with tolerances a wrong simulator cannot meet), the returns
+// table's reader and its errors, the month's accounting to the cent,
+// training and evaluation on disjoint market paths, and its config and
+// checkpoint round trips.
+
+#include <cmath>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "imbue/config/config.h"
+#include "imbue/env/portfolio/accounting.h"
+#include "imbue/env/portfolio/market.h"
+#include "imbue/env/portfolio/portfolio.h"
+#include "imbue/env/portfolio/portfolio_config.h"
+#include "test_util.h"
+
+namespace imbue {
+namespace {
+
+using testing::Quote;
+using testing::WriteAll;
+
+// --- The market simulator -------------------------------------------------
+
+// Per class, the sample moments of a long simulated path, with standard
+// errors from batch means: regimes make months dependent, and batches of
+// thousands of months are far longer than any regime's spell.
+struct SampleMoments {
+  Eigen::VectorXd mean, mean_se;
+  Eigen::VectorXd variance, variance_se;
+  Eigen::MatrixXd correlation, correlation_se;
+  double stress_share = 0, stress_share_se = 0;
+  double equity_kurtosis = 0;        // Of class 2's standardized returns.
+  double equity_absolute_autocorrelation = 0;  // Lag one, of class 2's absolute deviations.
+};
+
+SampleMoments Simulate(const CalibratedMarket& market, int batches, int months_per_batch, uint64_t seed) {
+  const int k = market.num_assets();
+  RegimeMarket simulator(market);
+  Rng rng(seed);
+  simulator.Start(rng);
+  std::vector<Eigen::VectorXd> batch_mean(batches), batch_variance(batches);
+  std::vector<Eigen::MatrixXd> batch_correlation(batches);
+  std::vector<double> batch_stress(batches);
+  std::vector<double> month(k);
+  std::vector<double> equities;
+  equities.reserve(static_cast<size_t>(batches) * months_per_batch);
+  for (int b = 0; b < batches; ++b) {
+    Eigen::MatrixXd x(k, months_per_batch);
+    int stress = 0;
+    for (int t = 0; t < months_per_batch; ++t) {
+      simulator.Next(rng, month);
+      for (int i = 0; i < k; ++i) x(i, t) = month[i];
+      stress += simulator.regime() == RegimeMarket::kStress;
+      if (k > 2) equities.push_back(month[2]);
+    }
+    batch_mean[b] = x.rowwise().mean();
+    const Eigen::MatrixXd centered = x.colwise() - batch_mean[b];
+    const Eigen::MatrixXd covariance = centered * centered.transpose() / (months_per_batch - 1);
+    batch_variance[b] = covariance.diagonal();
+    const Eigen::VectorXd inverse_sd = covariance.diagonal().cwiseSqrt().cwiseInverse();
+    batch_correlation[b] = inverse_sd.asDiagonal() * covariance * inverse_sd.asDiagonal();
+    batch_stress[b] = static_cast<double>(stress) / months_per_batch;
+  }
+  // The mean over batches and its standard error, class by class.
+  const auto mean_and_se = [batches, k](const std::vector<Eigen::VectorXd>& values, Eigen::VectorXd* mean,
+                                        Eigen::VectorXd* se) {
+    Eigen::VectorXd sum = Eigen::VectorXd::Zero(k), square = Eigen::VectorXd::Zero(k);
+    for (const Eigen::VectorXd& v : values) {
+      sum += v;
+      square += v.cwiseProduct(v);
+    }
+    *mean = sum / batches;
+    *se = ((square / batches - mean->cwiseProduct(*mean)) / (batches - 1)).cwiseMax(0.0).cwiseSqrt();
+  };
+  SampleMoments s;
+  mean_and_se(batch_mean, &s.mean, &s.mean_se);
+  mean_and_se(batch_variance, &s.variance, &s.variance_se);
+  {
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(k, k), square = Eigen::MatrixXd::Zero(k, k);
+    for (const auto& c : batch_correlation) {
+      sum += c;
+      square += c.cwiseProduct(c);
+    }
+    s.correlation = sum / batches;
+    s.correlation_se =
+        ((square / batches - s.correlation.cwiseProduct(s.correlation)) / (batches - 1)).cwiseMax(0.0).cwiseSqrt();
+  }
+  {
+    double sum = 0, square = 0;
+    for (double v : batch_stress) {
+      sum += v;
+      square += v * v;
+    }
+    s.stress_share = sum / batches;
+    s.stress_share_se = std::sqrt(std::max(square / batches - s.stress_share * s.stress_share, 0.0) / (batches - 1));
+  }
+  if (!equities.empty()) {
+    double mean = 0;
+    for (double v : equities) mean += v;
+    mean /= static_cast<double>(equities.size());
+    double m2 = 0, m4 = 0, lag = 0;
+    for (size_t t = 0; t < equities.size(); ++t) {
+      const double d2 = (equities[t] - mean) * (equities[t] - mean);
+      m2 += d2;
+      m4 += d2 * d2;
+    }
+    m2 /= static_cast<double>(equities.size());
+    m4 /= static_cast<double>(equities.size());
+    s.equity_kurtosis = m4 / (m2 * m2);
+    // Autocorrelation of the absolute deviations (volatility clustering);
+    // absolute rather than squared so that its estimate has finite variance
+    // under Student-t(5) tails.
+    double absolute_mean = 0, absolute_square = 0;
+    for (double v : equities) {
+      absolute_mean += std::abs(v - mean);
+      absolute_square += (v - mean) * (v - mean);
+    }
+    absolute_mean /= static_cast<double>(equities.size());
+    const double absolute_variance = absolute_square / static_cast<double>(equities.size()) - absolute_mean * absolute_mean;
+    for (size_t t = 1; t < equities.size(); ++t) {
+      lag += (std::abs(equities[t] - mean) - absolute_mean) * (std::abs(equities[t - 1] - mean) - absolute_mean);
+    }
+    const double square_variance = absolute_variance;
+    s.equity_absolute_autocorrelation = lag / static_cast<double>(equities.size() - 1) / square_variance;
+  }
+  return s;
+}
+
+TEST(PortfolioMarket, CalibrationReachesTheLongRunParametersExactly) {
+  const MarketParameters p = DefaultMarketParameters();
+  const StatusOr<CalibratedMarket> market = CalibrateMarket(p);
+  ASSERT_TRUE(market.ok()) << market.message();
+  const MarketMoments moments = LongRunMoments(*market);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(12.0 * moments.mean(i), p.mean[i], 1e-12) << i;
+    EXPECT_NEAR(std::sqrt(12.0 * moments.covariance(i, i)), p.volatility[i], 1e-12) << i;
+    for (int j = 0; j < 5; ++j) {
+      const double c = moments.covariance(i, j) / std::sqrt(moments.covariance(i, i) * moments.covariance(j, j));
+      EXPECT_NEAR(c, p.correlation[i][j], 1e-12) << i << "," << j;
+    }
+    // The stress regime is what the parameters say it is.
+    EXPECT_NEAR(12.0 * market->stress.mean(i), p.stress_mean[i], 1e-12);
+    EXPECT_NEAR(market->stress.volatility(i) / market->calm.volatility(i), p.stress_volatility_ratio[i], 1e-12);
+  }
+  EXPECT_NEAR(market->stress_share(), 0.02 / (0.02 + 0.10), 1e-15);
+}
+
+// Two million months: every moment is resolved to a fraction of a percent,
+// so a simulator off by a few percent anywhere fails, and 5 standard errors
+// keep a correct one from failing by chance (about 1 in 1.7 million per check).
+TEST(PortfolioMarket, SimulatedMomentsAndCorrelationsMatchTheParameters) {
+  const MarketParameters p = DefaultMarketParameters();
+  const StatusOr<CalibratedMarket> market = CalibrateMarket(p);
+  ASSERT_TRUE(market.ok()) << market.message();
+  const MarketMoments expected = LongRunMoments(*market);
+  const SampleMoments s = Simulate(*market, 200, 10000, 20261217);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(s.mean(i), expected.mean(i), 5 * s.mean_se(i)) << "class " << i;
+    EXPECT_NEAR(s.variance(i), expected.covariance(i, i), 5 * s.variance_se(i)) << "class " << i;
+    // The check is sharp: the volatility is known to within 1.5% (the variance to 3%).
+    EXPECT_LT(5 * s.variance_se(i), 0.03 * expected.covariance(i, i)) << "class " << i;
+    for (int j = 0; j < i; ++j) {
+      const double target = p.correlation[i][j];
+      EXPECT_NEAR(s.correlation(i, j), target, 5 * s.correlation_se(i, j) + 0.002) << i << "," << j;
+      EXPECT_LT(5 * s.correlation_se(i, j), 0.03) << i << "," << j;
+    }
+  }
+  EXPECT_NEAR(s.stress_share, market->stress_share(), 5 * s.stress_share_se);
+  // Fat tails: a Gaussian's kurtosis is 3; Student-t(5) within regimes and
+  // the regime mixture put equities' far above.
+  EXPECT_GT(s.equity_kurtosis, 4.5);
+  // Volatility clusters: large moves follow large moves (0 for i.i.d. months).
+  EXPECT_GT(s.equity_absolute_autocorrelation, 0.05) << s.equity_absolute_autocorrelation;
+}
+
+TEST(PortfolioMarket, GaussianDrawsWithoutRegimesHaveGaussianTails) {
+  MarketParameters p = DefaultMarketParameters();
+  p.tail_dof = 0;
+  p.stress_mean = p.mean;
+  p.stress_volatility_ratio.assign(5, 1.0);
+  p.stress_correlation = p.correlation;
+  const StatusOr<CalibratedMarket> market = CalibrateMarket(p);
+  ASSERT_TRUE(market.ok()) << market.message();
+  const SampleMoments s = Simulate(*market, 100, 10000, 7);
+  EXPECT_NEAR(s.equity_kurtosis, 3.0, 0.1);
+  EXPECT_NEAR(s.equity_absolute_autocorrelation, 0.0, 0.01) << s.equity_absolute_autocorrelation;
+}
+
+TEST(PortfolioMarket, MalformedParametersAreRefusedByName) {
+  const auto error = [](MarketParameters p) {
+    const StatusOr<CalibratedMarket> market = CalibrateMarket(p);
+    return market.ok() ? std::string("accepted") : market.message();
+  };
+  MarketParameters p = DefaultMarketParameters();
+  p.correlation[2][3] = 0.5;  // No longer symmetric.
+  EXPECT_NE(error(p).find("correlation: not symmetric"), std::string::npos) << error(p);
+  p = DefaultMarketParameters();
+  p.correlation[2][3] = p.correlation[3][2] = -0.9;  // Equities-property -0.9 with both 0.3+ to crypto... and 0.6 to bonds.
+  p.correlation[2][4] = p.correlation[4][2] = 0.9;
+  p.correlation[3][4] = p.correlation[4][3] = 0.9;
+  EXPECT_NE(error(p).find("correlation: not positive definite"), std::string::npos) << error(p);
+  p = DefaultMarketParameters();
+  p.stress_mean[2] = -5.0;  // A regime gap alone beyond the long-run volatility.
+  EXPECT_EQ(error(p).rfind("stress_mean:", 0), 0u) << error(p);
+  p = DefaultMarketParameters();
+  p.volatility.pop_back();
+  EXPECT_EQ(error(p).rfind("volatility: needs 5 values", 0), 0u) << error(p);
+  p = DefaultMarketParameters();
+  p.tail_dof = 2;
+  EXPECT_EQ(error(p).rfind("tail_dof:", 0), 0u) << error(p);
+  p = DefaultMarketParameters();
+  p.stress_correlation[2][3] = p.stress_correlation[3][2] = 0.0;  // Calm would need an indefinite correlation.
+  p.correlation[2][3] = p.correlation[3][2] = 0.95;
+  p.correlation[2][4] = p.correlation[4][2] = 0.95;
+  p.correlation[3][4] = p.correlation[4][3] = 0.95;
+  const std::string message = error(p);
+  EXPECT_TRUE(message.rfind("correlation:", 0) == 0) << message;
+}
+
+// --- The returns table ----------------------------------------------------
+
+const std::vector<std::string> kFive = {"cash", "bonds", "equities", "property", "crypto"};
+
+std::string Table(int rows) {
+  std::string text = "month,cash,bonds,equities,property,crypto\n";
+  for (int r = 0; r < rows; ++r) text += fmt::format("2000-{:02d},0.003,0.004,0.01,0.008,{}\n", r % 12 + 1, 0.001 * r);
+  return text;
+}
+
+TEST(PortfolioReturnsTable, ReadsColumnsByNameInAnyOrderAndIgnoresOthers) {
+  const StatusOr<ReturnsTable> table =
+      ParseReturnsCsv("date,crypto,equities,cash,property,bonds\n2001-01,0.5,0.02,0.001,-0.01,0.003\n"
+                      "# a comment\n\n2001-02,-0.25,-0.03,0.002,0.0,0.004\n",
+                      "t.csv", kFive);
+  ASSERT_TRUE(table.ok()) << table.message();
+  ASSERT_EQ(table->rows, 2);
+  EXPECT_EQ(table->gross, (std::vector<double>{1.001, 1.003, 1.02, 0.99, 1.5, 1.002, 1.004, 0.97, 1.0, 0.75}));
+  EXPECT_EQ(table->lines, (std::vector<int>{2, 5}));
+}
+
+TEST(PortfolioReturnsTable, EveryDamageIsNamedWithTheFileLineAndColumn) {
+  const auto error = [](const std::string& text) {
+    const StatusOr<ReturnsTable> table = ParseReturnsCsv(text, "r.csv", kFive);
+    return table.ok() ? std::string("accepted") : table.message();
+  };
+  EXPECT_EQ(error("cash,bonds,equities,crypto\n0,0,0,0\n"),
+            "r.csv line 1: no column for asset class \"property\" (the header has: cash, bonds, equities, crypto)");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,nan,0,0\n"),
+            "r.csv line 2, column \"equities\": \"nan\" is not a finite number");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,0,0,0\n0,0,0,,0\n"),
+            "r.csv line 3, column \"property\": \"\" is not a finite number");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,0,0\n"), "r.csv line 2: 4 fields, the header has 5");
+  EXPECT_NE(error("cash,bonds,equities,property,crypto\n0,0,-1,0,0\n").find("line 2, column \"equities\": a monthly "
+                                                                           "return of -1 is outside (-1, 10]"),
+            std::string::npos);
+  EXPECT_NE(error("cash,bonds,equities,property,crypto\n0,0,12.5,0,0\n").find("decimal fractions"), std::string::npos);
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,1e999,0,0\n"),
+            "r.csv line 2, column \"equities\": \"1e999\" is not a finite number");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,0.01x,0,0\n"),
+            "r.csv line 2, column \"equities\": \"0.01x\" is not a finite number");
+  EXPECT_EQ(error(""), "r.csv: empty: expected a header naming the asset classes");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n"), "r.csv: a header but no rows of returns");
+  EXPECT_EQ(error("cash,cash,bonds,equities,property,crypto\n"), "r.csv line 1: column \"cash\" appears twice");
+  EXPECT_EQ(error(std::string("cash,bonds,equities,property,crypto\n0,0,0\0,0,0\n", 44)),
+            "r.csv line 2: holds a NUL byte: not a text table");
+}
+
+std::string PortfolioConfigText(const std::string& env_extra, int agents = 1) {
+  std::string text = "name = \"t\"\nseed = 3\n[env]\nkind = \"portfolio\"\n" + env_extra + "\n";
+  for (int i = 0; i < agents; ++i) text += "[[agents]]\nprior = [0.1, 0.3, 0.2, 0.4, 0.0]\n";
+  text += "[train]\niterations = 2\nsteps_per_iteration = 16\n[algo]\nbatch_size = 8\nhidden_width = 8\n";
+  return text;
+}
+
+TEST(PortfolioReturnsTable, AConfigNamesTheFileAndTheKeyWhenTheTableCannotServe) {
+  testing::TempDir dir;
+  const std::string path = dir / "returns.csv";
+  WriteAll(path, Table(30));
+  // 30 months: 22 for training and 8 for evaluation, fewer than a block of 12.
+  StatusOr<RunConfig> config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path)), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find("'env.returns_csv': " + path + " has 30 months: 22 for training and 8 for evaluation"),
+            std::string::npos)
+      << config.message();
+  EXPECT_NE(config.message().find("env.block_months = 12"), std::string::npos);
+  config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path) + "\nblock_months = 6"), "c.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+
+  config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(dir / "missing.csv")), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find("'env.returns_csv' (line 5, column 15): " + (dir / "missing.csv")),
+            std::string::npos)
+      << config.message();
+
+  WriteAll(path, "cash,bonds,equities,property\n0,0,0,0\n");
+  config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path)), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find(path + " line 1: no column for asset class \"crypto\""), std::string::npos)
+      << config.message();
+}
+
+TEST(PortfolioReturnsTable, ARunCannotMoveToAChangedTable) {
+  testing::TempDir dir;
+  const std::string path = dir / "returns.csv";
+  WriteAll(path, Table(120));
+  StatusOr<RunConfig> config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path)), "c.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  // The resolved config names the table's hash and reads back while the file is unchanged.
+  const std::string resolved = RunConfigToToml(*config);
+  EXPECT_NE(resolved.find("returns_csv_xxh64 = \""), std::string::npos);
+  ASSERT_TRUE(ParseRunConfig(resolved, "resolved.toml").ok());
+  WriteAll(path, Table(121));
+  const StatusOr<RunConfig> changed = ParseRunConfig(resolved, "resolved.toml");
+  ASSERT_FALSE(changed.ok());
+  EXPECT_NE(changed.message().find("'env.returns_csv_xxh64': " + path + " has changed since this config was written"),
+            std::string::npos)
+      << changed.message();
+}
+
+// --- The month's accounting -----------------------------------------------
+
+TEST(PortfolioAccounting, WealthIsLastMonthsTimesReturnsPlusContributionMinusSpendingToTheCent) {
+  Rng rng(11);
+  const std::vector<int> liquid = {0, 1, 2, 4};
+  std::vector<double> holdings = {5000, 20000, 30000, 40000, 5000};
+  for (int month = 0; month < 100000; ++month) {
+    std::vector<double> gross(5);
+    for (double& g : gross) g = std::exp(0.08 * rng.Normal());
+    const std::vector<int> chosen = {static_cast<int>(rng.UniformInt(5)), static_cast<int>(rng.UniformInt(5))};
+    const double contribution = 1000 * rng.Uniform();
+    const double spending = rng.Uniform() < 0.05 ? 200000 * rng.Uniform() : 500 * rng.Uniform();
+    double expected = 0;
+    for (int j = 0; j < 5; ++j) expected += holdings[j] * gross[j];
+    const MonthOutcome outcome =
+        AdvanceMonth(holdings, gross, std::span<const int>(chosen).first(1 + month % 2), contribution, 0.03, spending,
+                     liquid);
+    expected += contribution - outcome.paid;
+    ASSERT_NEAR(outcome.wealth_after, expected, 0.005) << "month " << month;
+    ASSERT_NEAR(outcome.paid + outcome.unmet, spending, 1e-9 * std::max(1.0, spending));
+    double sum = 0;
+    for (double h : holdings) {
+      ASSERT_GE(h, 0.0);
+      sum += h;
+    }
+    ASSERT_NEAR(sum, outcome.wealth_after, 1e-6);
+    if (outcome.unmet > 0) {
+      // Spending went unmet only because every liquid class was emptied;
+      // property (illiquid) kept at least what rebalancing left it.
+      for (int j : liquid) ASSERT_EQ(holdings[j], 0.0);
+      ASSERT_GT(holdings[3], 0.0);
+    }
+    if (sum < 1000) holdings = {5000, 20000, 30000, 40000, 5000};  // Start over when spending has emptied it.
+  }
+}
+
+TEST(PortfolioAccounting, ContributionAndRebalancingGoToTheChosenClassAndSpendingFollowsTheLiquidityOrder) {
+  std::vector<double> holdings = {1000, 1000, 1000, 1000, 1000};
+  const std::vector<double> flat(5, 1.0);
+  const std::vector<int> chosen = {3};
+  const std::vector<int> liquid = {0, 1, 2, 4};
+  MonthOutcome outcome = AdvanceMonth(holdings, flat, chosen, 500, 0.1, 1500, liquid);
+  // Property: 1000 + 500 contributed + 10% of the other four (400); cash then bonds paid 1500.
+  EXPECT_DOUBLE_EQ(holdings[3], 1900.0);
+  EXPECT_DOUBLE_EQ(holdings[0], 0.0);
+  EXPECT_DOUBLE_EQ(holdings[1], 900.0 - 600.0);
+  EXPECT_DOUBLE_EQ(holdings[2], 900.0);
+  EXPECT_DOUBLE_EQ(outcome.paid, 1500.0);
+  EXPECT_DOUBLE_EQ(outcome.unmet, 0.0);
+  EXPECT_DOUBLE_EQ(outcome.wealth_after, 4000.0);
+  outcome = AdvanceMonth(holdings, flat, chosen, 0, 0.0, 5000, liquid);
+  EXPECT_DOUBLE_EQ(outcome.paid, 300.0 + 900.0 + 900.0);  // What bonds, equities and crypto held.
+  EXPECT_DOUBLE_EQ(outcome.unmet, 5000.0 - outcome.paid);
+  EXPECT_DOUBLE_EQ(holdings[3], 1900.0);  // Property is never sold to spend.
+
+  // A household: two advisors, each half the contribution and half the slice.
+  holdings = {1000, 1000, 1000, 1000, 1000};
+  const std::vector<int> two = {1, 2};
+  AdvanceMonth(holdings, flat, two, 1000, 0.2, 0, liquid);
+  EXPECT_DOUBLE_EQ(holdings[0], 1000 * 0.9 * 0.9);
+  EXPECT_DOUBLE_EQ(holdings[1], (1000 + 500 + 0.1 * (1000 + 1000 + 1000 + 1500)) * 0.9);
+  EXPECT_NEAR(holdings[0] + holdings[1] + holdings[2] + holdings[3] + holdings[4], 6000, 1e-9);
+}
+
+TEST(PortfolioAccounting, UtilityAndItsInverseAgree) {
+  for (double r : {0.5, 1.0, 2.0, 5.0}) {
+    const Utility u{r, 1e5, 100};
+    for (double w : {100.0, 5e4, 1e5, 3e5, 1e7}) EXPECT_NEAR(u.Inverse(u(w)), w, 1e-6 * w) << r << " " << w;
+    EXPECT_EQ(u(0.0), u(100.0));  // The floor.
+    EXPECT_GT(u(2e5), u(1e5));
+  }
+}
+
+// --- The environment -------------------------------------------------------
+
+StatusOr<RunConfig> Preset(const std::string& name) {
+  return LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/" + name);
+}
+
+const PortfolioConfig& ConfigOf(const RunConfig& config) { return *PortfolioConfigOf(*config.env); }
+
+TEST(PortfolioEnvironment, EveryMonthAddsUpToTheCentThroughAWholeEpisode) {
+  for (const char* preset : {"advisors.toml", "household.toml"}) {
+    const StatusOr<RunConfig> config = Preset(preset);
+    ASSERT_TRUE(config.ok()) << config.message();
+    PortfolioEnv env(ConfigOf(*config), false);
+    env.Reset(5);
+    Rng rng(3);
+    std::vector<int> actions(static_cast<size_t>(config->env->spec().num_agents));
+    for (int episode = 0; episode < 20; ++episode) {
+      std::vector<double> wealth;
+      for (int p = 0; p < env.config().num_portfolios(); ++p) wealth.push_back(env.wealth(p));
+      while (!env.done()) {
+        for (int& a : actions) a = static_cast<int>(rng.UniformInt(5));
+        std::vector<std::vector<double>> before;
+        for (int p = 0; p < env.config().num_portfolios(); ++p) {
+          before.emplace_back(env.holdings(p).begin(), env.holdings(p).end());
+        }
+        env.Step(actions);
+        for (int p = 0; p < env.config().num_portfolios(); ++p) {
+          double expected = env.config().customers[p].income - env.last_outcome(p).paid;
+          for (int j = 0; j < 5; ++j) expected += before[p][j] * env.last_gross_returns()[j];
+          ASSERT_NEAR(env.wealth(p), expected, 0.005) << preset << " month " << env.month();
+          ASSERT_NEAR(env.last_outcome(p).wealth_before, wealth[p], 1e-6);
+          wealth[p] = env.wealth(p);
+        }
+      }
+      EXPECT_EQ(env.month(), 120);
+      EXPECT_TRUE(env.truncated());
+      env.ResetNext();
+    }
+  }
+}
+
+TEST(PortfolioEnvironment, TheRewardTelescopesToTheUtilityOfTerminalWealth) {
+  const StatusOr<RunConfig> config = Preset("advisors.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  PortfolioEnv env(ConfigOf(*config), false);
+  env.Reset(9);
+  std::vector<double> sums(3, 0.0), penalties(3, 0.0);
+  const std::vector<double> initial = {env.wealth(0), env.wealth(1), env.wealth(2)};
+  const std::vector<int> actions = {0, 2, 1};
+  while (!env.done()) {
+    env.Step(actions);
+    for (int i = 0; i < 3; ++i) {
+      sums[i] += env.rewards()[i];
+      const CustomerConfig& c = env.config().customers[i];
+      penalties[i] += c.unmet_penalty * env.last_outcome(i).unmet / PortfolioEnv::WealthFloor(c);
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    const double expected = env.utility(i)(env.wealth(i)) - env.utility(i)(initial[i]) - penalties[i];
+    EXPECT_NEAR(sums[i], expected, 1e-4 * (1 + std::abs(expected))) << i;  // Float rewards summed.
+  }
+}
+
+// The first month's returns of a path identify it.
+std::vector<double> FirstMonth(PortfolioEnv& env) {
+  env.Step(std::vector<int>(static_cast<size_t>(env.spec().num_agents), 0));
+  return {env.last_gross_returns().begin(), env.last_gross_returns().end()};
+}
+
+TEST(PortfolioEnvironment, EvaluationNeverMeetsATrainingPath) {
+  const StatusOr<RunConfig> config = Preset("advisors.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  PortfolioEnv training(ConfigOf(*config), false);
+  PortfolioEnv evaluation(ConfigOf(*config), true);
+  std::set<std::vector<double>> training_paths;
+  for (uint64_t seed = 0; seed < 2000; ++seed) {
+    training.Reset(seed);
+    training_paths.insert(FirstMonth(training));
+  }
+  ASSERT_EQ(training_paths.size(), 2000u);
+  for (uint64_t seed = 0; seed < 2000; ++seed) {
+    evaluation.Reset(seed);
+    EXPECT_EQ(training_paths.count(FirstMonth(evaluation)), 0u) << "seed " << seed;
+  }
+  // The definition gives evaluation its own kind of environment.
+  EXPECT_FALSE(dynamic_cast<PortfolioEnv&>(*config->env->Make()).evaluation());
+  EXPECT_TRUE(dynamic_cast<PortfolioEnv&>(*config->env->MakeForEvaluation()).evaluation());
+}
+
+TEST(PortfolioEnvironment, ATableIsSplitIntoTrainingAndEvaluationMonths) {
+  testing::TempDir dir;
+  const std::string path = dir / "returns.csv";
+  // Row r's crypto return is r / 1000: every drawn month says which row it is.
+  WriteAll(path, Table(200));
+  const StatusOr<RunConfig> config =
+      ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path) + "\nblock_months = 6\nreturn_lookback = 0"),
+                     "c.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  ASSERT_EQ(ConfigOf(*config).training_rows(), 150);
+  for (bool evaluation : {false, true}) {
+    PortfolioEnv env(ConfigOf(*config), evaluation);
+    env.Reset(1);
+    std::set<int> rows;
+    for (int episode = 0; episode < 40; ++episode) {
+      int previous = -1, in_block = 0;
+      while (!env.done()) {
+        env.Step(std::vector<int>{0});
+        const int row = static_cast<int>(std::lround((env.last_gross_returns()[4] - 1.0) * 1000));
+        rows.insert(row);
+        // Within a block of 6 the rows are consecutive.
+        if (in_block > 0) {
+          ASSERT_EQ(row, previous + 1);
+        }
+        in_block = (in_block + 1) % 6;
+        previous = row;
+      }
+      env.ResetNext();
+    }
+    EXPECT_GE(*rows.begin(), evaluation ? 150 : 0);
+    EXPECT_LE(*rows.rbegin(), evaluation ? 199 : 149);
+    EXPECT_GT(rows.size(), evaluation ? 45u : 140u);  // Every row of the range is reached.
+  }
+}
+
+TEST(PortfolioEnvironment, ACheckpointedEpisodeContinuesExactlyAndDamageIsRefused) {
+  const StatusOr<RunConfig> config = Preset("household.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  PortfolioEnv a(ConfigOf(*config), false), b(ConfigOf(*config), false);
+  a.Reset(4);
+  for (int t = 0; t < 37; ++t) a.Step(std::vector<int>{t % 5, (t * 3) % 5});
+  ByteWriter out;
+  a.Save(out);
+  ByteReader in(out.bytes(), 0, "env");
+  ASSERT_TRUE(b.Load(in).ok());
+  for (int episode = 0; episode < 3; ++episode) {
+    while (!a.done()) {
+      a.Step(std::vector<int>{1, 2});
+      b.Step(std::vector<int>{1, 2});
+      ASSERT_EQ(std::vector<float>(a.observations().begin(), a.observations().end()),
+                std::vector<float>(b.observations().begin(), b.observations().end()));
+      ASSERT_EQ(a.rewards()[0], b.rewards()[0]);
+    }
+    a.ResetNext();
+    b.ResetNext();
+  }
+  const PortfolioState good = a.state();
+  const auto refused = [&](PortfolioState s, const std::string& expected) {
+    const Status status = b.RestoreState(s);
+    EXPECT_FALSE(status.ok());
+    EXPECT_NE(status.message().find(expected), std::string::npos) << status.message();
+    EXPECT_EQ(b.state(), good);  // Unchanged.
+  };
+  ASSERT_TRUE(b.RestoreState(good).ok());
+  PortfolioState s = good;
+  s.month = 121;
+  refused(s, "month 121 outside 0..120");
+  s = good;
+  s.regime = 2;
+  refused(s, "regime 2");
+  s = good;
+  s.holdings[3] = -1;
+  refused(s, "the holdings holds -1");
+  s = good;
+  s.upcoming.pop_back();
+  refused(s, "the upcoming spending has 2 values, expected 3");
+  s = good;
+  s.history[0] = std::nan("");
+  refused(s, "the return history holds nan");
+  s = good;
+  s.rng = RngState{};
+  refused(s, "generator");
+}
+
+TEST(PortfolioEnvironment, StepRefusesBadActionsBeforeAnythingMoves) {
+  const StatusOr<RunConfig> config = Preset("household.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  PortfolioEnv env(ConfigOf(*config), false);
+  const PortfolioState before = env.state();
+  EXPECT_THROW(env.Step(std::vector<int>{1}), std::invalid_argument);
+  EXPECT_THROW(env.Step(std::vector<int>{1, 5}), std::out_of_range);
+  EXPECT_THROW(env.Step(std::vector<int>{-1, 0}), std::out_of_range);
+  EXPECT_EQ(env.state(), before);
+}
+
+// --- The config -------------------------------------------------------------
+
+TEST(PortfolioConfigReader, PresetsReadBackToTheSameConfig) {
+  for (const char* preset : {"advisors.toml", "household.toml"}) {
+    const StatusOr<RunConfig> config = Preset(preset);
+    ASSERT_TRUE(config.ok()) << config.message();
+    const std::string text = RunConfigToToml(*config);
+    const StatusOr<RunConfig> again = ParseRunConfig(text, "again.toml");
+    ASSERT_TRUE(again.ok()) << again.message();
+    EXPECT_EQ(RunConfigToToml(*again), text);
+    EXPECT_EQ(ConfigOf(*again).customers, ConfigOf(*config).customers);
+  }
+  const StatusOr<RunConfig> advisors = Preset("advisors.toml");
+  EXPECT_EQ(ConfigOf(*advisors).customers[1].name, "adventurer");
+  EXPECT_EQ(ConfigOf(*advisors).customers[1].spending, SpendingKind::kIrregular);
+  EXPECT_EQ(advisors->env->spec().observation_sizes[0], 5 + 1 + 15 + 1 + 3);
+}
+
+TEST(PortfolioConfigReader, MistakesAreNamedByKey) {
+  const auto error = [](const std::string& env, int agents = 1) {
+    const StatusOr<RunConfig> config = ParseRunConfig(PortfolioConfigText(env, agents), "c.toml");
+    return config.ok() ? std::string("accepted") : config.message();
+  };
+  EXPECT_NE(error("mode = \"household\"").find("'env.mode': a household is managed by two or more advisors"),
+            std::string::npos);
+  EXPECT_NE(error("[[env.customers]]\nincome = 1\n[[env.customers]]\nincome = 2", 3).find("'env.customers'"),
+            std::string::npos);
+  EXPECT_NE(error("[[env.customers]]\nincom = 1").find("'env.customers[0].incom'"), std::string::npos)
+      << error("[[env.customers]]\nincom = 1");
+  EXPECT_NE(error("initial_weights = [0.5, 0.5, 0.5, 0, 0]").find("'env.initial_weights'"), std::string::npos);
+  EXPECT_NE(error("liquidity_order = [\"cash\", \"gold\"]").find("'env.liquidity_order'"), std::string::npos);
+  EXPECT_NE(error("assets = [\"a\", \"b\"]").find("'env.market': the asset classes are not imbue's five defaults"),
+            std::string::npos);
+  EXPECT_NE(error("[env.market]\ntail_dof = 2").find("'env.market.tail_dof'"), std::string::npos);
+  EXPECT_NE(error("[env.market]\ncorrelation = [[1, 0], [0, 1]]").find("'env.market.correlation'"), std::string::npos);
+  const std::string indefinite =
+      "[env.market]\ncorrelation = [[1,0,0,0,0],[0,1,0,0,0],[0,0,1,-0.9,0.9],[0,0,-0.9,1,0.9],[0,0,0.9,0.9,1]]";
+  EXPECT_NE(error(indefinite).find("'env.market.correlation': not positive definite"), std::string::npos)
+      << error(indefinite);
+  EXPECT_NE(error("returns_csv = \"x.csv\"\n[env.market]\ntail_dof = 4").find("not both"), std::string::npos);
+  EXPECT_NE(error("[[env.customers]]\nspending = \"lavish\"").find("'env.customers[0].spending'"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace imbue
