@@ -157,7 +157,7 @@ class ParallelEnv:
 def make_env(kind=None, agents=None, config=None, render_mode=None, **settings):
     """One of imbue's environments as a PettingZoo-style parallel environment.
 
-    kind: "grid", "spread" (imbue.env_kinds() lists them); agents: how many
+    kind: "grid", "spread", "portfolio" (imbue.env_kinds() lists them); agents: how many
     (default 1, 3 for spread); settings: the kind's [env] keys (width=8,
     local_ratio=0.3, ...), checked as a config's are. config: a config file
     path or dict whose [env] table and agent count to use instead.

@@ -12,7 +12,10 @@ CASES = [
     ("grid", {"agents": 2, "width": 4, "height": 5, "observation": "full", "max_steps": 12}, None),
     ("spread", {}, None),
     ("spread", {"agents": 2, "local_ratio": 0.3, "max_cycles": 7}, None),
+    ("portfolio", {}, None),
+    ("portfolio", {"agents": 2, "mode": "household", "horizon_months": 24, "return_lookback": 1}, None),
     (None, {}, "paper-dual.toml"),
+    (None, {}, "advisors.toml"),
 ]
 
 

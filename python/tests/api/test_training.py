@@ -39,8 +39,10 @@ def test_train_load_evaluate_round_trip(tmp_path, config_path):
     assert p.shape == (33, 3) and p.dtype == np.float32
     np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-5)
     np.testing.assert_array_equal(policy.act(x), p.argmax(axis=1))
-    # One observation gives one distribution and one action.
-    np.testing.assert_array_equal(policy.probabilities(x[3]), p[3])
+    # One observation gives one distribution and one action. A batch of one
+    # may take Eigen's matrix-vector product, which can round the last bit
+    # differently from the batched product: equal to float precision.
+    np.testing.assert_allclose(policy.probabilities(x[3]), p[3], rtol=1e-5, atol=1e-9)
     assert policy.act(x[3]) == int(p[3].argmax())
     with pytest.raises(ValueError, match=r"\[batch, 8\]"):
         policy.probabilities(np.zeros((4, 7), dtype=np.float32))
