@@ -12,7 +12,7 @@ target_compile_options(imbue PRIVATE -Wno-unknown-warning-option)
 # toml++ stays Debian's uninstrumented shared library, as in every other build
 # (README.md here says why).
 
-foreach(name config_fuzzer checkpoint_fuzzer)
+foreach(name config_fuzzer checkpoint_fuzzer returns_csv_fuzzer)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE imbue)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)

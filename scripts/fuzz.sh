@@ -11,7 +11,7 @@ seconds=${1:-60}
 scripts/install-deps.sh
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_FUZZ=ON \
   -DIMBUE_OPENMP=OFF -DIMBUE_BUILD_TESTS=OFF > /dev/null
-cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer
+cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer returns_csv_fuzzer
 
 work=$(mktemp -d)
 export UBSAN_OPTIONS=print_stacktrace=1
@@ -39,6 +39,7 @@ run() {
 }
 run config_fuzzer -dict=fuzz/config.dict
 run checkpoint_fuzzer
+run returns_csv_fuzzer
 if [ "$failed" -ne 0 ]; then
   echo "fuzz: failed; logs and inputs kept in $work"
   exit 1

@@ -336,6 +336,10 @@ StatusOr<ReturnsTable> ParseReturnsCsv(std::string_view text, const std::string&
 
 StatusOr<std::string> ReadReturnsFile(const std::string& path) {
   std::error_code error;
+  // Not a device, a pipe or a directory: those could block or never end.
+  if (std::filesystem::exists(path, error) && !std::filesystem::is_regular_file(path, error)) {
+    return Status::Error(fmt::format("{}: not a regular file", path));
+  }
   const uintmax_t size = std::filesystem::file_size(path, error);
   if (!error && size > kMaxReturnsTableBytes) {
     return Status::Error(fmt::format("{}: {} bytes, more than a returns table may hold ({} MiB)", path, size,
