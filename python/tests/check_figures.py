@@ -2,13 +2,15 @@
 """Checks the figures that imbue_plot.py wrote: valid PNGs and SVGs with the right panels.
 
     /usr/bin/python3 python/tests/check_figures.py FIGURES_DIR --agents N
-        [--no-trajectories | --trajectory-panels K]
+        [--no-trajectories | --trajectory-panels K] [--portfolios P]
 
 --no-trajectories is for runs of environments whose episodes have no paths to
 draw (neither the grid nor spread): no trajectories figure (and there must not
 be one). --trajectory-panels is for spread runs, whose trajectories figure has
 one panel per episode shown (6, or fewer where fewer were evaluated) instead of
-the grid's 3 or 4.
+the grid's 3 or 4. --portfolios is for runs of the portfolio environment, which
+have a wealth and an allocation figure with one panel per portfolio; other runs
+must have neither.
 
 Prints one line per problem and exits 1 if there is any, 0 otherwise. The unit
 tests (test_plot.py) import the same functions, so that the synthetic and the
@@ -26,15 +28,20 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # Anything smaller would not be a readable figure at the dpi the script uses.
 MIN_PNG_SIDE = 200
 FIGURES = ("trajectories", "returns", "characterization")
+# A portfolio run's figures besides.
+PORTFOLIO_FIGURES = ["wealth", "allocation"]
 
 
-def expected_panel_counts(agents, trajectories=True, trajectory_panels=None):
+def expected_panel_counts(agents, trajectories=True, trajectory_panels=None, portfolios=None):
     """Panels per figure: the paper's 3 single-agent or 4 dual-agent trajectory panels for grid runs, or
-    trajectory_panels (a spread run's episodes shown)."""
+    trajectory_panels (a spread run's episodes shown); for a portfolio run, one wealth and one allocation panel
+    per portfolio."""
     if trajectory_panels is None:
         trajectory_panels = 3 if agents == 1 else 4
     counts = {"trajectories": trajectory_panels} if trajectories else {}
     counts.update({"returns": 1, "characterization": agents})
+    if portfolios is not None:
+        counts.update({"wealth": portfolios, "allocation": portfolios})
     return counts
 
 
@@ -84,16 +91,18 @@ def svg_problems(path, figure, expected):
     return []
 
 
-def figure_problems(figures_dir, agents, trajectories=True, trajectory_panels=None):
+def figure_problems(figures_dir, agents, trajectories=True, trajectory_panels=None, portfolios=None):
     problems = []
-    for figure, panels in expected_panel_counts(agents, trajectories, trajectory_panels).items():
+    for figure, panels in expected_panel_counts(agents, trajectories, trajectory_panels, portfolios).items():
         problems += png_problems(os.path.join(figures_dir, f"{figure}.png"))
         problems += svg_problems(os.path.join(figures_dir, f"{figure}.svg"), figure, panels)
-    if not trajectories:
+    absent = ([] if trajectories else ["trajectories"]) + (PORTFOLIO_FIGURES if portfolios is None else [])
+    for figure in absent:
         for extension in ("png", "svg"):
-            path = os.path.join(figures_dir, f"trajectories.{extension}")
+            path = os.path.join(figures_dir, f"{figure}.{extension}")
             if os.path.exists(path):
-                problems.append(f"{path}: a trajectories figure for a run that has none to draw")
+                article = "an" if figure[0] in "aeiou" else "a"
+                problems.append(f"{path}: {article} {figure} figure for a run that has none to draw")
     return problems
 
 
@@ -107,14 +116,17 @@ def main():
                             "no trajectories figure expected")
     which.add_argument("--trajectory-panels", type=int, metavar="K",
                        help="a spread run: K trajectory panels expected (default: the grid's 3 or 4)")
+    parser.add_argument("--portfolios", type=int, metavar="P",
+                        help="a portfolio run of P portfolios (customers): wealth and allocation figures of P "
+                             "panels each expected (and with --no-trajectories)")
     args = parser.parse_args()
     problems = figure_problems(args.figures_dir, args.agents, trajectories=not args.no_trajectories,
-                               trajectory_panels=args.trajectory_panels)
+                               trajectory_panels=args.trajectory_panels, portfolios=args.portfolios)
     for problem in problems:
         print(problem, file=sys.stderr)
     if not problems:
         figures = expected_panel_counts(args.agents, trajectories=not args.no_trajectories,
-                                        trajectory_panels=args.trajectory_panels)
+                                        trajectory_panels=args.trajectory_panels, portfolios=args.portfolios)
         print(f"{args.figures_dir}: {', '.join(figures)} valid (PNG and SVG) for {args.agents} agent(s)")
     return 1 if problems else 0
 

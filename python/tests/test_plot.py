@@ -189,6 +189,53 @@ def mean_policy_for(prior):
     return shifted
 
 
+def strategy_figures(episodes, horizon, scale, weights=None):
+    """One strategy's figures in a finance report, as portfolio_analysis.cc's Summarize writes them."""
+    figures = {"episodes": episodes, "terminal_wealth_mean": 1.3 * scale, "terminal_wealth_median": 1.2 * scale,
+               "terminal_wealth_p5": 0.6 * scale, "certainty_equivalent_wealth": 1.1 * scale,
+               "annualized_return": 0.07, "annualized_volatility": 0.12, "max_drawdown": 0.2, "worst_drawdown": 0.5,
+               "unmet_months_per_episode": min(0.5, horizon), "unmet_spending_per_episode": 120.0,
+               "mean_utility": -0.3, "goal_reached": 0.4}
+    if weights is not None:
+        figures["weights"] = list(weights)
+    return figures
+
+
+def fan(horizon, initial, growth):
+    """[[p5, p25, p50, p75, p95] for months 0..horizon]: one initial wealth, spreading as it grows."""
+    rows = []
+    for month in range(horizon + 1):
+        median = initial * (1 + growth) ** month
+        spread = month / max(horizon, 1)
+        rows.append([median * (1 - 0.5 * spread), median * (1 - 0.2 * spread), median, median * (1 + 0.25 * spread),
+                     median * (1 + 0.8 * spread)])
+    return rows
+
+
+def finance_report(portfolio, agents, priors, actions, horizon=12, episodes=3, customer="customer"):
+    """What portfolio_analysis.cc writes as each agent's "finance": the report of the portfolio it manages (with
+    `agents`, which share it), its baselines where the asset classes allow them."""
+    count = len(actions)
+    mean_prior = [sum(p[k] for p in priors) / len(priors) for k in range(count)]
+    mixes = {"fixed_mix_at_prior": mean_prior}
+    if "equities" in actions and "bonds" in actions:
+        mixes["equities_60_bonds_40"] = [0.6 if a == "equities" else 0.4 if a == "bonds" else 0.0 for a in actions]
+    if "cash" in actions:
+        mixes["all_cash"] = [1.0 if a == "cash" else 0.0 for a in actions]
+    strategies = {"advisor": strategy_figures(episodes, horizon, 20000.0)}
+    strategies.update({key: strategy_figures(episodes, horizon, 18000.0 - 1000 * k, weights)
+                       for k, (key, weights) in enumerate(mixes.items())})
+    fans = {key: fan(horizon, 10000.0, 0.01 - 0.002 * k) if episodes else [] for k, key in enumerate(strategies)}
+    # From everything in the first class toward the prior, month by month.
+    first = [1.0] + [0.0] * (count - 1)
+    weights = [[(1 - month / horizon) * f + month / horizon * p for f, p in zip(first, mean_prior)]
+               for month in range(horizon + 1)] if episodes else []
+    return {"customer": customer, "portfolio": portfolio, "agents": list(agents), "goal": 25000.0,
+            "risk_aversion": 2.0, "horizon_months": horizon, "strategies": strategies,
+            "wealth_percentiles": {"percentiles": [5, 25, 50, 75, 95], "strategies": fans},
+            "mean_weights_by_month": weights, "beats_fixed_mix_at_prior": True}
+
+
 def other_evaluation_json(episodes, actions, with_names=True, env="portfolio", policy="sample"):
     agents = []
     count = len(episodes)
@@ -210,6 +257,10 @@ def other_evaluation_json(episodes, actions, with_names=True, env="portfolio", p
         if "success" in episodes[0]["agents"][i]:  # an environment that defines success (spread does not)
             successes = sum(1 for e in episodes if e["agents"][i]["success"])
             agents[-1].update(successes=successes, success_rate=successes / count)
+    if env == "portfolio":  # advisors, each managing its own customer's portfolio
+        for i, agent in enumerate(agents):
+            agent["finance"] = finance_report(i, [i], [agent["prior"]], actions, episodes=count,
+                                              customer=f"customer {i}")
     evaluation = {"env": env, "policy": policy, "episodes": count, "seed": 12345, "mean_return": 2.0,
                   "all_terminated_episodes": sum(1 for e in episodes if e["terminated"]),
                   "all_arrived_episodes": 0, "agents": agents}
@@ -442,8 +493,9 @@ class FiguresFromRunDirectoryTest(TempDirTestCase):
 class OtherEnvironmentTest(TempDirTestCase):
     def assertNoTrajectoriesFigure(self, run_dir, agents):
         result = self.assertPlotSucceeds(run_dir)
-        self.assertEqual(check_figures.figure_problems(os.path.join(run_dir, "figures"), agents, trajectories=False),
-                         [])
+        # Portfolio runs, each advisor managing its own customer's portfolio: a wealth and an allocation panel each.
+        self.assertEqual(check_figures.figure_problems(os.path.join(run_dir, "figures"), agents, trajectories=False,
+                                                       portfolios=agents), [])
         # A note, not an error: one line, and no traceback.
         self.assertEqual(len(result.stderr.strip().splitlines()), 1, result.stderr)
         self.assertIn("note: no trajectories figure", result.stderr)
