@@ -702,8 +702,7 @@ PORTFOLIO_ENV = "portfolio"
 MAX_HORIZON_MONTHS = 1200
 MAX_GOAL = 1e12
 MAX_RISK_AVERSION = 20.0
-# The most money an amount is (portfolio.cc refuses holdings beyond 1e3 * kMaxPortfolioMoney in a state).
-MAX_MONEY = 1e15
+MAX_MONEY = 1e100  # portfolio.h's kMaxPortfolioWealth: the most a saved portfolio may hold
 FINANCE_KEYS = ("customer", "portfolio", "agents", "goal", "risk_aversion", "horizon_months", "strategies",
                 "wealth_percentiles", "mean_weights_by_month")
 # The strategies, in the order the report's table has them, with its labels; a file from a later imbue may

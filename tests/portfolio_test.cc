@@ -189,6 +189,29 @@ TEST(PortfolioMarket, GaussianDrawsWithoutRegimesHaveGaussianTails) {
   EXPECT_NEAR(s.equity_absolute_autocorrelation, 0.0, 0.01) << s.equity_absolute_autocorrelation;
 }
 
+// The heaviest accepted tails and a wild class: no month leaves the bounds
+// (-99%, +1000%), so no portfolio can overflow from one extreme draw.
+TEST(PortfolioMarket, ExtremeDrawsStayWithinAMonthsBounds) {
+  MarketParameters p = DefaultMarketParameters();
+  p.tail_dof = 3;
+  p.volatility[4] = 3.0;
+  const StatusOr<CalibratedMarket> market = CalibrateMarket(p);
+  ASSERT_TRUE(market.ok()) << market.message();
+  RegimeMarket simulator(*market);
+  Rng rng(5);
+  simulator.Start(rng);
+  std::vector<double> month(5);
+  int clamped = 0;
+  for (int t = 0; t < 500000; ++t) {
+    simulator.Next(rng, month);
+    for (double x : month) {
+      ASSERT_TRUE(x >= kMinMonthlyLogReturn && x <= kMaxMonthlyLogReturn) << x;
+      clamped += x == kMinMonthlyLogReturn || x == kMaxMonthlyLogReturn;
+    }
+  }
+  EXPECT_GT(clamped, 0);  // The bounds were reached, and held.
+}
+
 TEST(PortfolioMarket, MalformedParametersAreRefusedByName) {
   const auto error = [](MarketParameters p) {
     const StatusOr<CalibratedMarket> market = CalibrateMarket(p);

@@ -1436,7 +1436,7 @@ DAMAGED_FINANCE = [
      ["strategies.fixed_mix_at_prior[3][4]", "finite"]),
     ("negative wealth", "advisors", first_finance(set_cell(advisor_fan, 10, 0, -5.0)),
      ["strategies.advisor[10][0]", "amount of money", "-5"]),
-    ("wealth beyond any amount", "advisors", first_finance(set_cell(advisor_fan, 10, 4, 1e20)),
+    ("wealth beyond any amount", "advisors", first_finance(set_cell(advisor_fan, 10, 4, 1e120)),
      ["strategies.advisor[10][4]", "amount of money"]),
     ("an integer too large for a float", "advisors", first_finance(set_cell(advisor_fan, 2, 1, 10 ** 400)),
      ["strategies.advisor[2][1]", "finite"]),

@@ -1,5 +1,6 @@
 #include "imbue/env/portfolio/market.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
@@ -221,7 +222,10 @@ void RegimeMarket::Next(Rng& rng, std::span<double> log_returns) {
   for (int i = 0; i < k; ++i) {
     double value = regime.mean(i);
     for (int j = 0; j <= i; ++j) value += regime.cholesky(i, j) * normals_(j) * scale;
-    log_returns[i] = value;
+    // A month is held within the returns table's own bounds, -99% and +1000%:
+    // beyond any market's month, and a Student-t's rare extreme draw (a
+    // chi-square near 0) can then never overflow a portfolio.
+    log_returns[i] = std::clamp(value, kMinMonthlyLogReturn, kMaxMonthlyLogReturn);
   }
 }
 

@@ -275,7 +275,7 @@ Status PortfolioEnv::RestoreState(const PortfolioState& s) {
   const auto check = [&](const std::vector<double>& v, size_t size, const char* name, bool money) -> Status {
     if (v.size() != size) return bad(fmt::format("{} has {} values, expected {}", name, v.size(), size));
     for (double x : v) {
-      if (!std::isfinite(x) || (money && (x < 0 || x > 1e3 * kMaxPortfolioMoney))) {
+      if (!std::isfinite(x) || (money && (x < 0 || x > kMaxPortfolioWealth))) {
         return bad(fmt::format("{} holds {}, not {}", name, x, money ? "an amount of money" : "a finite number"));
       }
     }

@@ -47,6 +47,10 @@ struct MarketParameters {
 // crypto), with their sources in docs/environments/portfolio.md.
 MarketParameters DefaultMarketParameters();
 
+// The simulator's months are clamped to these log returns (-99% and +1000%).
+inline constexpr double kMinMonthlyLogReturn = -4.605170185988091;  // log(0.01)
+inline constexpr double kMaxMonthlyLogReturn = 2.3978952727983707;  // log(11)
+
 // One regime in monthly units.
 struct Regime {
   Eigen::VectorXd mean;         // Monthly log-return mean.

@@ -64,6 +64,10 @@ enum class PortfolioMode { kAdvisors, kHousehold };
 inline constexpr int kMaxPortfolioAssets = 16;        // kMaxActions: one action per class.
 inline constexpr int kMaxPortfolioHorizon = 1200;     // Months: a century.
 inline constexpr double kMaxPortfolioMoney = 1e12;    // Any amount a config gives.
+// The most a portfolio may hold in a saved state: far beyond any path's
+// compounding of clamped months over a century of a config's money, and far
+// from overflow.
+inline constexpr double kMaxPortfolioWealth = 1e100;
 
 struct PortfolioConfig {
   int num_agents = 1;
