@@ -4,11 +4,14 @@
 // policy, and its mean policy sits near the customer's prior. The full
 // budget over three seeds is docs/results-portfolio.md.
 
+#include <cstring>
+
 #include <gtest/gtest.h>
 
 #include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
 #include "imbue/train/run.h"
+#include "imbue/train/trainer.h"
 #include "test_util.h"
 
 namespace imbue {
@@ -47,6 +50,51 @@ void TrainAndCheck(const std::string& preset, int iterations) {
 
 TEST(PortfolioLearning, AdvisorsNeverBuyWhatTheirCustomersForbid) { TrainAndCheck("advisors.toml", 300); }
 TEST(PortfolioLearning, TheHouseholdsAdvisorsNeverBuyWhatTheirPartnersForbid) { TrainAndCheck("household.toml", 300); }
+
+}  // namespace
+}  // namespace imbue
+
+namespace imbue {
+namespace {
+
+RunConfig SmallPortfolioRun(const std::string& preset) {
+  StatusOr<RunConfig> config = LoadRunConfig(
+      std::string(IMBUE_SOURCE_DIR) + "/configs/" + preset,
+      {{"train.iterations", "12"}, {"train.steps_per_iteration", "60"}, {"algo.batch_size", "32"},
+       {"algo.hidden_width", "16"}, {"train.test_interval", "4"}, {"train.test_episodes", "2"}});
+  EXPECT_TRUE(config.ok()) << config.message();
+  return *config;
+}
+
+bool SameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+// Same seed, same build: the same run, bit for bit; and a run restored from a
+// mid-run state (the environment's market, spending schedule and generator
+// among it) continues exactly as the uninterrupted one.
+TEST(PortfolioTraining, SameSeedRepeatsBitForBitAndARestoredRunContinuesIt) {
+  for (const char* preset : {"advisors.toml", "household.toml"}) {
+    const RunConfig config = SmallPortfolioRun(preset);
+    Trainer a(config), b(config), resumed(config);
+    TrainerState halfway;
+    for (int it = 1; it <= 12; ++it) {
+      const IterationMetrics ma = a.RunIteration();
+      const IterationMetrics mb = b.RunIteration();
+      ASSERT_TRUE(SameBits(ma.train_return, mb.train_return)) << preset << " iteration " << it;
+      for (size_t i = 0; i < ma.agents.size(); ++i) {
+        ASSERT_TRUE(SameBits(ma.agents[i].critic_loss, mb.agents[i].critic_loss)) << preset << " iteration " << it;
+      }
+      if (it == 6) {
+        a.CaptureState(&halfway);
+        ASSERT_TRUE(resumed.RestoreState(halfway).ok());
+      }
+      if (it > 6) {
+        const IterationMetrics mr = resumed.RunIteration();
+        ASSERT_TRUE(SameBits(ma.train_return, mr.train_return)) << preset << " iteration " << it;
+        ASSERT_TRUE(SameBits(ma.agents[0].actor_loss, mr.agents[0].actor_loss)) << preset << " iteration " << it;
+      }
+    }
+  }
+}
 
 }  // namespace
 }  // namespace imbue
