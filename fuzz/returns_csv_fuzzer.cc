@@ -59,7 +59,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     imbue::ByteWriter out;
     env.Save(out);
     imbue::ByteReader in(out.bytes(), 0, "fuzz");
-    if (!env.Load(in).ok()) Fail("an environment's own state does not load");
+    const imbue::Status loaded = env.Load(in);
+    if (!loaded.ok()) Fail(("an environment's own state does not load: " + loaded.message()).c_str());
   }
   return 0;
 }
