@@ -37,7 +37,9 @@ add_library(imbue
   src/env/env.cc
   src/env/registry.cc
   src/env/vector_env.cc
+  src/env/env_batch.cc
   src/env/grid/grid_navigation.cc
+  src/env/grid/grid_batch.cc
   src/env/grid/grid_config.cc
   src/env/grid/grid_analysis.cc
   src/env/grid/shortest_path.cc

@@ -6,6 +6,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -61,9 +62,25 @@ void BM_EnvironmentStep(benchmark::State& state) {
 }
 BENCHMARK(BM_EnvironmentStep)->Arg(1)->Arg(2)->Arg(8);
 
+// The grid without its own batch: VectorEnv steps K GridNavigations one by
+// one (the generic batch, env/env_batch.h), as every kind without one does.
+class GenericGridDefinition final : public EnvDefinition {
+ public:
+  explicit GenericGridDefinition(std::shared_ptr<const EnvDefinition> grid) : grid_(std::move(grid)) {}
+  std::string_view kind() const override { return grid_->kind(); }
+  const EnvSpec& spec() const override { return grid_->spec(); }
+  std::string ToToml() const override { return grid_->ToToml(); }
+  std::unique_ptr<MultiAgentEnv> Make() const override { return grid_->Make(); }
+
+ private:
+  std::shared_ptr<const EnvDefinition> grid_;
+};
+
 // The same grid as K copies stepped by one VectorEnv::Step (what Python's
 // batched interface calls once per step): args {agents, K}, agent-steps/s.
-void BM_VectorEnvStep(benchmark::State& state) {
+// BM_VectorEnvStep runs the grid's own batch, BM_VectorEnvStepGeneric the
+// generic one.
+void VectorEnvStep(benchmark::State& state, bool generic) {
   const int agents = static_cast<int>(state.range(0));
   const int copies = static_cast<int>(state.range(1));
   std::string table = "kind = \"grid\"\nobservation = \"full\"\n";
@@ -72,7 +89,8 @@ void BM_VectorEnvStep(benchmark::State& state) {
     state.SkipWithError(definition.message().c_str());
     return;
   }
-  VectorEnv envs(**definition, copies);
+  const GenericGridDefinition fallback(*definition);
+  VectorEnv envs(generic ? static_cast<const EnvDefinition&>(fallback) : **definition, copies);
   Rng rng(1);
   std::vector<int> actions(static_cast<size_t>(16) * copies * agents);
   for (int& a : actions) a = static_cast<int>(rng.UniformInt(kNumActions));
@@ -85,7 +103,10 @@ void BM_VectorEnvStep(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * copies * agents);
 }
+void BM_VectorEnvStep(benchmark::State& state) { VectorEnvStep(state, false); }
+void BM_VectorEnvStepGeneric(benchmark::State& state) { VectorEnvStep(state, true); }
 BENCHMARK(BM_VectorEnvStep)->ArgsProduct({{1, 2}, {1, 64, 256, 1024}});
+BENCHMARK(BM_VectorEnvStepGeneric)->ArgsProduct({{1, 2}, {1, 64, 256, 1024}});
 
 // Agent-steps per second of simple_spread (N agents and landmarks), through
 // the interface the trainer uses; episodes reset every 25 steps.

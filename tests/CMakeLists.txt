@@ -25,6 +25,7 @@ add_executable(imbue_tests
   thread_team_test.cc
   matmul_test.cc
   memory_test.cc
+  vector_env_test.cc
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)

@@ -12,6 +12,8 @@
 #include <gtest/gtest.h>
 
 #include "imbue/config/config.h"
+#include "imbue/env/grid/grid_config.h"
+#include "imbue/env/vector_env.h"
 #include "imbue/train/trainer.h"
 
 extern "C" {
@@ -128,6 +130,31 @@ TEST(Allocation, NoHeapAllocationWithAgentsInParallel) {
   Trainer trainer(Preset("paper-dual", {{"algo.hidden_width", "64"}, {"train.agent_threads", "2"}}));
   AllocationsDuring(trainer, 12);
   EXPECT_EQ(AllocationsDuring(trainer, 20), 0);
+}
+
+// The grid's batch steps, ends and restarts its copies' episodes in the
+// arrays it made at construction.
+TEST(Allocation, NoHeapAllocationInAVectorEnvStep) {
+  for (int agents : {1, 2}) {
+    GridConfig config;
+    config.num_agents = agents;
+    config.observation = ObservationMode::kFull;
+    VectorEnv envs(GridDefinition(config), 256);
+    std::vector<int> actions(static_cast<size_t>(256) * agents);
+    Rng rng(3);
+    for (int& a : actions) a = static_cast<int>(rng.UniformInt(kNumActions));
+    envs.Step(actions);
+    int ended = 0;
+    allocations = 0;
+    counting = true;
+    for (int step = 0; step < 200; ++step) {
+      envs.Step(actions);
+      for (uint8_t done : envs.done()) ended += done;
+    }
+    counting = false;
+    EXPECT_EQ(allocations.load(), 0) << agents << " agents";
+    EXPECT_GT(ended, 0);
+  }
 }
 
 }  // namespace

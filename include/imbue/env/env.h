@@ -30,6 +30,9 @@
 
 namespace imbue {
 
+class EnvBatch;  // env/env_batch.h
+struct EnvBatchBlocks;
+
 struct EnvSpec {
   int num_agents = 1;
   std::vector<int> observation_sizes;     // Per agent.
@@ -145,6 +148,12 @@ class EnvDefinition {
   virtual StatusOr<std::string> OracleReport(const AnalysisContext&) const {
     return Status::Error(fmt::format("environment kind \"{}\" has no oracle", kind()));
   }
+
+  // Batched stepping (env/env_batch.h), what VectorEnv runs on: blocks.copies
+  // copies stepping straight into the caller's blocks. The default is the
+  // generic batch of blocks.copies environments from Make(); a kind may keep
+  // its copies side by side instead, giving the same results bit for bit.
+  virtual std::unique_ptr<EnvBatch> MakeBatch(const EnvBatchBlocks& blocks) const;
 };
 
 }  // namespace imbue

@@ -8,12 +8,17 @@
 // of their own stream), in the manner of gymnasium's vector environments:
 // observations() then shows the new episode's first observation, and
 // final_observations() the observation the episode ended on.
+//
+// The copies run as the environment's batch (EnvDefinition::MakeBatch, in
+// env/env_batch.h), which writes these blocks itself: the grid's keeps its
+// copies' state side by side; other kinds step K environments one by one.
 #include <cstdint>
 #include <memory>
 #include <span>
 #include <vector>
 
 #include "imbue/env/env.h"
+#include "imbue/env/env_batch.h"
 
 namespace imbue {
 
@@ -26,8 +31,8 @@ class VectorEnv {
   // num_envs copies of definition's environment (at least one).
   VectorEnv(const EnvDefinition& definition, int num_envs);
 
-  const EnvSpec& spec() const { return envs_.front()->spec(); }
-  int num_envs() const { return static_cast<int>(envs_.size()); }
+  const EnvSpec& spec() const { return spec_; }
+  int num_envs() const { return num_envs_; }
   // Reseeds copy k with the k-th seed forked from `seed` (one stream per
   // copy: the same seed gives the same copies), then starts their episodes.
   void Reset(uint64_t seed);
@@ -51,12 +56,12 @@ class VectorEnv {
   // Per copy: steps taken in its current episode.
   std::span<const int> episode_steps() const { return episode_steps_; }
 
-  const MultiAgentEnv& env(int k) const { return *envs_[k]; }
+  // Copy k as an environment, read-only (EnvBatch::copy).
+  const MultiAgentEnv& env(int k) const { return batch_->copy(k); }
 
  private:
-  void CopyObservations(int k, std::vector<float>& into) const;
-
-  std::vector<std::unique_ptr<MultiAgentEnv>> envs_;
+  EnvSpec spec_;
+  int num_envs_ = 0;
   int num_agents_ = 0;
   int observation_size_ = 0;  // All agents', per copy.
   std::vector<float> observations_;
@@ -66,6 +71,7 @@ class VectorEnv {
   std::vector<uint8_t> truncated_;
   std::vector<uint8_t> done_;
   std::vector<int> episode_steps_;
+  std::unique_ptr<EnvBatch> batch_;  // Writes the blocks above; declared after them.
 };
 
 }  // namespace imbue

@@ -6,6 +6,7 @@
 #include <fmt/ranges.h>
 
 #include "imbue/env/grid/grid_analysis.h"
+#include "imbue/env/grid/grid_batch.h"
 #include "imbue/env/grid/return_optimal.h"
 
 namespace imbue {
@@ -58,6 +59,10 @@ std::string GridDefinition::ToToml() const {
 }
 
 std::unique_ptr<MultiAgentEnv> GridDefinition::Make() const { return std::make_unique<GridNavigation>(config_); }
+
+std::unique_ptr<EnvBatch> GridDefinition::MakeBatch(const EnvBatchBlocks& blocks) const {
+  return MakeGridBatch(config_, blocks);
+}
 
 std::unique_ptr<EpisodeAnalyzer> GridDefinition::MakeAnalyzer(const AnalysisContext& context) const {
   return std::make_unique<GridAnalyzer>(config_, context);

@@ -1,20 +1,12 @@
 #include "imbue/env/grid/grid_navigation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
 namespace imbue {
-
-int ObservationSize(ObservationMode mode) {
-  switch (mode) {
-    case ObservationMode::kDisplacement: return 2;
-    case ObservationMode::kHeading: return 2 + kNumHeadings;
-    case ObservationMode::kFull: return 2 + kNumHeadings + 2;
-  }
-  return 0;
-}
 
 const char* ObservationModeName(ObservationMode mode) {
   switch (mode) {
@@ -43,15 +35,6 @@ bool ParseObservationMode(const std::string& name, ObservationMode* mode) {
     }
   }
   return false;
-}
-
-Pose ApplyAction(const Pose& pose, int action, int width, int height) {
-  Pose next = pose;
-  next.heading = (pose.heading + kActionTurn[action] + kNumHeadings) % kNumHeadings;
-  const int x = pose.cell.x + kHeadingDx[next.heading];
-  const int y = pose.cell.y + kHeadingDy[next.heading];
-  if (x >= 0 && x < width && y >= 0 && y < height) next.cell = {x, y};
-  return next;
 }
 
 EnvSpec GridSpec(const GridConfig& config) {
@@ -84,17 +67,8 @@ void GridNavigation::Reset(uint64_t seed) {
 }
 
 void GridNavigation::ResetNext() {
-  const int cells = config_.width * config_.height;
-  const int start_index = config_.start.y * config_.width + config_.start.x;
-  for (int i = 0; i < config_.num_agents; ++i) {
-    poses_[i] = {config_.start, config_.start_heading};
-    // Uniform over every cell but the start: draw from cells-1 and skip the start.
-    int index = static_cast<int>(rng_.UniformInt(cells - 1));
-    if (index >= start_index) ++index;
-    destinations_[i] = {index % config_.width, index / config_.width};
-    arrived_[i] = 0;
-    rewards_[i] = 0.0f;
-  }
+  StartGridEpisode(config_, rng_, poses_.data(), destinations_.data(), arrived_.data());
+  std::fill(rewards_.begin(), rewards_.end(), 0.0f);
   arrived_count_ = 0;
   step_count_ = 0;
   WriteObservations();
@@ -214,41 +188,15 @@ void GridNavigation::Step(std::span<const int> actions) {
                                           kNumActions - 1));
     }
   }
-  for (int i = 0; i < config_.num_agents; ++i) {
-    if (arrived_[i]) {
-      rewards_[i] = 0.0f;
-      continue;
-    }
-    poses_[i] = ApplyAction(poses_[i], actions[i], config_.width, config_.height);
-    const float dx = static_cast<float>(destinations_[i].x - poses_[i].cell.x);
-    const float dy = static_cast<float>(destinations_[i].y - poses_[i].cell.y);
-    const bool arrives = poses_[i].cell == destinations_[i];
-    if (config_.reward == RewardKind::kDistance) {
-      rewards_[i] = -std::sqrt(dx * dx + dy * dy);  // Distance after the move.
-    } else {
-      rewards_[i] = arrives ? 0.0f : -1.0f;
-    }
-    if (arrives) {
-      arrived_[i] = 1;
-      ++arrived_count_;
-    }
-  }
+  arrived_count_ += StepGridAgents(config_, config_.num_agents, actions.data(), poses_.data(), destinations_.data(),
+                                   arrived_.data(), rewards_.data());
   ++step_count_;
   WriteObservations();
 }
 
 void GridNavigation::WriteObservations() {
-  observations_.setZero();
-  for (int i = 0; i < config_.num_agents; ++i) {
-    auto column = observations_.col(i);
-    column(0) = static_cast<float>(destinations_[i].x - poses_[i].cell.x);
-    column(1) = static_cast<float>(destinations_[i].y - poses_[i].cell.y);
-    if (config_.observation != ObservationMode::kDisplacement) column(2 + poses_[i].heading) = 1.0f;
-    if (config_.observation == ObservationMode::kFull) {
-      column(6) = static_cast<float>(poses_[i].cell.x);
-      column(7) = static_cast<float>(poses_[i].cell.y);
-    }
-  }
+  WriteGridObservations(config_.observation, config_.num_agents, poses_.data(), destinations_.data(),
+                        observations_.data());
 }
 
 std::string RenderAscii(const GridNavigation& env) {

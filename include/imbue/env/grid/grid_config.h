@@ -21,6 +21,8 @@ class GridDefinition final : public EnvDefinition {
   // For each agent's prior, over every destination: the constrained shortest
   // path beside the path a perfect maximizer of the discounted return takes.
   StatusOr<std::string> OracleReport(const AnalysisContext& context) const override;
+  // The grid's own batch (grid_batch.h): the copies' state side by side.
+  std::unique_ptr<EnvBatch> MakeBatch(const EnvBatchBlocks& blocks) const override;
   const GridConfig& config() const { return config_; }
 
  private:

@@ -5,6 +5,7 @@
 // terminated flags, and truncation at max_steps.
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -33,7 +34,14 @@ enum class RewardKind {
 const char* RewardKindName(RewardKind kind);
 bool ParseRewardKind(const std::string& name, RewardKind* kind);
 
-int ObservationSize(ObservationMode mode);
+constexpr int ObservationSize(ObservationMode mode) {
+  switch (mode) {
+    case ObservationMode::kDisplacement: return 2;
+    case ObservationMode::kHeading: return 6;  // 2 + kNumHeadings
+    case ObservationMode::kFull: return 8;     // 2 + kNumHeadings + 2
+  }
+  return 0;
+}
 const char* ObservationModeName(ObservationMode mode);
 bool ParseObservationMode(const std::string& name, ObservationMode* mode);
 
@@ -79,7 +87,109 @@ struct GridState {
   int step_count = 0;
   friend bool operator==(const GridState&, const GridState&) = default;
 };
-Pose ApplyAction(const Pose& pose, int action, int width, int height);
+// The turn, then the move one cell along the new heading unless it leaves
+// the grid. action in [0, kNumActions).
+inline Pose ApplyAction(const Pose& pose, int action, int width, int height) {
+  static_assert(kNumHeadings == 4, "headings wrap with & 3");
+  Pose next = pose;
+  next.heading = (pose.heading + kActionTurn[action] + kNumHeadings) & (kNumHeadings - 1);
+  const int x = pose.cell.x + kHeadingDx[next.heading];
+  const int y = pose.cell.y + kHeadingDy[next.heading];
+  // 0 <= x < width and 0 <= y < height, as selects rather than branches
+  // (whether a wall stops the move is as good as random).
+  const bool inside = (static_cast<unsigned>(x) < static_cast<unsigned>(width)) &
+                      (static_cast<unsigned>(y) < static_cast<unsigned>(height));
+  next.cell.x = inside ? x : pose.cell.x;
+  next.cell.y = inside ? y : pose.cell.y;
+  return next;
+}
+
+// The grid's rules over one episode's agents (num_agents of each array),
+// the only place they are written: GridNavigation runs them on its own
+// state, the batched grid (grid_batch.h) on each copy's slice of its arrays
+// and straight into the vector environment's blocks.
+
+// Starts an episode: every agent at the start facing start_heading, not
+// arrived, toward a destination drawn from rng uniformly over every cell but
+// the start (the agents' draws in order).
+inline void StartGridEpisode(const GridConfig& config, Rng& rng, Pose* poses, Cell* destinations, uint8_t* arrived) {
+  const int cells = config.width * config.height;
+  const int start_index = config.start.y * config.width + config.start.x;
+  for (int i = 0; i < config.num_agents; ++i) {
+    poses[i] = {config.start, config.start_heading};
+    // Draw from cells-1 and skip the start.
+    int index = static_cast<int>(rng.UniformInt(static_cast<uint64_t>(cells - 1)));
+    if (index >= start_index) ++index;
+    destinations[i] = {index % config.width, index / config.width};
+    arrived[i] = 0;
+  }
+}
+
+// One step of num_agents (config.num_agents; a caller may pass it as a
+// constant) with valid actions: each agent that had not arrived turns and
+// moves, and is rewarded by config.reward; one that had stays, rewarded 0.
+// Writes every agent's reward; returns how many arrived in this step. Every
+// agent's move is worked out and the arrived ones' discarded, by selects: one
+// agent's arrival is as good as random to a branch.
+inline int StepGridAgents(const GridConfig& config, int num_agents, const int* actions, Pose* poses,
+                          const Cell* destinations, uint8_t* arrived, float* rewards) {
+  int arrivals = 0;
+  for (int i = 0; i < num_agents; ++i) {
+    const bool was = arrived[i] != 0;
+    const Pose moved = ApplyAction(poses[i], actions[i], config.width, config.height);
+    const Pose pose = {{was ? poses[i].cell.x : moved.cell.x, was ? poses[i].cell.y : moved.cell.y},
+                       was ? poses[i].heading : moved.heading};
+    poses[i] = pose;
+    const float dx = static_cast<float>(destinations[i].x - pose.cell.x);
+    const float dy = static_cast<float>(destinations[i].y - pose.cell.y);
+    const bool arrives = pose.cell == destinations[i];
+    float reward;
+    if (config.reward == RewardKind::kDistance) {
+      reward = -std::sqrt(dx * dx + dy * dy);  // Distance after the move (exact sums of squares: integers).
+    } else {
+      reward = arrives ? 0.0f : -1.0f;
+    }
+    rewards[i] = was ? 0.0f : reward;
+    arrived[i] = was | arrives;
+    arrivals += arrives & !was;
+  }
+  return arrivals;
+}
+
+// Every agent's observation, agent i's ObservationSize(kMode) floats at
+// out + i * ObservationSize(kMode), every float written: D - L, then (heading,
+// full) the one-hot heading, then (full) L.
+template <ObservationMode kMode>
+inline void WriteGridObservationsAs(int num_agents, const Pose* poses, const Cell* destinations, float* out) {
+  constexpr int size = ObservationSize(kMode);
+  for (int i = 0; i < num_agents; ++i) {
+    float* o = out + i * size;
+    o[0] = static_cast<float>(destinations[i].x - poses[i].cell.x);
+    o[1] = static_cast<float>(destinations[i].y - poses[i].cell.y);
+    if constexpr (kMode != ObservationMode::kDisplacement) {
+      for (int h = 0; h < kNumHeadings; ++h) o[2 + h] = h == poses[i].heading ? 1.0f : 0.0f;
+    }
+    if constexpr (kMode == ObservationMode::kFull) {
+      o[6] = static_cast<float>(poses[i].cell.x);
+      o[7] = static_cast<float>(poses[i].cell.y);
+    }
+  }
+}
+
+inline void WriteGridObservations(ObservationMode mode, int num_agents, const Pose* poses, const Cell* destinations,
+                                  float* out) {
+  switch (mode) {
+    case ObservationMode::kDisplacement:
+      WriteGridObservationsAs<ObservationMode::kDisplacement>(num_agents, poses, destinations, out);
+      break;
+    case ObservationMode::kHeading:
+      WriteGridObservationsAs<ObservationMode::kHeading>(num_agents, poses, destinations, out);
+      break;
+    case ObservationMode::kFull:
+      WriteGridObservationsAs<ObservationMode::kFull>(num_agents, poses, destinations, out);
+      break;
+  }
+}
 
 // The grid's spec: kNumActions named actions, every agent's observation of
 // ObservationSize(config.observation) floats, success = arrival.
