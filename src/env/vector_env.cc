@@ -69,13 +69,14 @@ void VectorEnv::Step(std::span<const int> actions) {
                                             expected, num_envs(), num_agents_, actions.size()));
   }
   // Every action is checked before any copy moves, so that a bad one leaves
-  // all copies as they were: one pass without an early exit (which the
-  // compiler vectorizes), and a search for the first bad one only if any is.
+  // all copies as they were: the largest as unsigned (a negative one is
+  // larger than any valid one) in one pass the compiler vectorizes, and a
+  // search for the first bad one only if there is one.
   const unsigned num_actions = static_cast<unsigned>(spec_.num_actions);
   const int* data = actions.data();
-  bool any_bad = false;
-  for (size_t j = 0; j < expected; ++j) any_bad |= static_cast<unsigned>(data[j]) >= num_actions;
-  if (any_bad) {
+  unsigned largest = 0;
+  for (size_t j = 0; j < expected; ++j) largest = std::max(largest, static_cast<unsigned>(data[j]));
+  if (largest >= num_actions) {
     for (size_t j = 0; j < expected; ++j) {
       if (static_cast<unsigned>(actions[j]) >= num_actions) {
         throw std::out_of_range(fmt::format("vector environment: copy {}'s agent {} has action {}, not in 0..{}",

@@ -1,5 +1,7 @@
 #include "imbue/env/grid/grid_batch.h"
 
+#include <algorithm>
+#include <cstring>
 #include <stdexcept>
 #include <vector>
 
@@ -125,7 +127,7 @@ class GridBatch final : public EnvBatch {
       Pose* p = poses + first;
       const Cell* d = destinations + first;
       uint8_t* a = arrived + first;
-      StepGridAgents(config, n, actions + first, p, d, a, rewards + first);
+      StepGridAgents<kMode>(config, n, actions + first, p, d, a, rewards + first, observations + first * size);
       bool all_arrived = true;
       for (size_t i = 0; i < agents; ++i) {
         terminated[first + i] = a[i];
@@ -138,20 +140,33 @@ class GridBatch final : public EnvBatch {
       const bool ended = all_arrived | limit;
       done[k] = ended;
       episode_steps[k] = ended ? 0 : steps;
-      if (ended) [[unlikely]] {
-        EndEpisode<kMode>(k);
+    }
+    // The copies whose episode ended (a few in a hundred), apart: the loop
+    // above makes no call, and keeps its values in registers. Eight flags
+    // are read at a time.
+    size_t k = 0;
+    for (; k + 8 <= copies; k += 8) {
+      uint64_t flags;
+      std::memcpy(&flags, done + k, sizeof(flags));
+      if (flags == 0) continue;
+      for (size_t j = k; j < k + 8; ++j) {
+        if (done[j]) EndEpisode(j);
       }
-      WriteGridObservationsAs<kMode>(n, p, d, observations + first * size);
+    }
+    for (; k < copies; ++k) {
+      if (done[k]) EndEpisode(k);
     }
   }
 
-  // Copy k's episode has ended: its final observation, then its next episode.
-  template <ObservationMode kMode>
+  // Copy k's episode has ended: the observation the step wrote is its final
+  // one; then its next episode, and that episode's first observation.
   [[gnu::noinline]] void EndEpisode(size_t k) {
     const size_t first = k * agents_;
-    WriteGridObservationsAs<kMode>(config_.num_agents, &poses_[first], &destinations_[first],
-                                   &blocks_.final_observations[k * size_]);
+    float* observation = &blocks_.observations[k * size_];
+    std::copy(observation, observation + size_, &blocks_.final_observations[k * size_]);
     StartGridEpisode(config_, rngs_[k], &poses_[first], &destinations_[first], &arrived_[first]);
+    WriteGridObservations(config_.observation, config_.num_agents, &poses_[first], &destinations_[first],
+                          observation);
   }
 
   GridConfig config_;

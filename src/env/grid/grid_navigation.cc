@@ -188,10 +188,23 @@ void GridNavigation::Step(std::span<const int> actions) {
                                           kNumActions - 1));
     }
   }
-  arrived_count_ += StepGridAgents(config_, config_.num_agents, actions.data(), poses_.data(), destinations_.data(),
-                                   arrived_.data(), rewards_.data());
+  const int n = config_.num_agents;
+  float* observations = observations_.data();
+  switch (config_.observation) {
+    case ObservationMode::kDisplacement:
+      arrived_count_ += StepGridAgents<ObservationMode::kDisplacement>(
+          config_, n, actions.data(), poses_.data(), destinations_.data(), arrived_.data(), rewards_.data(), observations);
+      break;
+    case ObservationMode::kHeading:
+      arrived_count_ += StepGridAgents<ObservationMode::kHeading>(
+          config_, n, actions.data(), poses_.data(), destinations_.data(), arrived_.data(), rewards_.data(), observations);
+      break;
+    case ObservationMode::kFull:
+      arrived_count_ += StepGridAgents<ObservationMode::kFull>(
+          config_, n, actions.data(), poses_.data(), destinations_.data(), arrived_.data(), rewards_.data(), observations);
+      break;
+  }
   ++step_count_;
-  WriteObservations();
 }
 
 void GridNavigation::WriteObservations() {

@@ -5,6 +5,7 @@
 // terminated flags, and truncation at max_steps.
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <span>
@@ -87,20 +88,35 @@ struct GridState {
   int step_count = 0;
   friend bool operator==(const GridState&, const GridState&) = default;
 };
+
+// The tables above as arithmetic, which needs no memory reads (checked
+// against them at compile time).
+constexpr int ActionTurn(int action) { return action - 1; }
+constexpr int HeadingDx(int heading) { return (heading & 1) * (2 - heading); }
+constexpr int HeadingDy(int heading) { return (1 - (heading & 1)) * (1 - heading); }
+static_assert([] {
+  for (int a = 0; a < kNumActions; ++a) {
+    if (ActionTurn(a) != kActionTurn[a]) return false;
+  }
+  for (int h = 0; h < kNumHeadings; ++h) {
+    if (HeadingDx(h) != kHeadingDx[h] || HeadingDy(h) != kHeadingDy[h]) return false;
+  }
+  return true;
+}());
+
 // The turn, then the move one cell along the new heading unless it leaves
 // the grid. action in [0, kNumActions).
 inline Pose ApplyAction(const Pose& pose, int action, int width, int height) {
   static_assert(kNumHeadings == 4, "headings wrap with & 3");
   Pose next = pose;
-  next.heading = (pose.heading + kActionTurn[action] + kNumHeadings) & (kNumHeadings - 1);
-  const int x = pose.cell.x + kHeadingDx[next.heading];
-  const int y = pose.cell.y + kHeadingDy[next.heading];
-  // 0 <= x < width and 0 <= y < height, as selects rather than branches
-  // (whether a wall stops the move is as good as random).
-  const bool inside = (static_cast<unsigned>(x) < static_cast<unsigned>(width)) &
-                      (static_cast<unsigned>(y) < static_cast<unsigned>(height));
-  next.cell.x = inside ? x : pose.cell.x;
-  next.cell.y = inside ? y : pose.cell.y;
+  next.heading = (pose.heading + ActionTurn(action) + kNumHeadings) & (kNumHeadings - 1);
+  const int dx = HeadingDx(next.heading);
+  const int dy = HeadingDy(next.heading);
+  // Whether a wall stops the move is as good as random to a branch: the
+  // move is taken times 0 or 1 (0 <= x < width and 0 <= y < height).
+  const int inside = (static_cast<unsigned>(pose.cell.x + dx) < static_cast<unsigned>(width)) &
+                     (static_cast<unsigned>(pose.cell.y + dy) < static_cast<unsigned>(height));
+  next.cell = {pose.cell.x + inside * dx, pose.cell.y + inside * dy};
   return next;
 }
 
@@ -125,54 +141,27 @@ inline void StartGridEpisode(const GridConfig& config, Rng& rng, Pose* poses, Ce
   }
 }
 
-// One step of num_agents (config.num_agents; a caller may pass it as a
-// constant) with valid actions: each agent that had not arrived turns and
-// moves, and is rewarded by config.reward; one that had stays, rewarded 0.
-// Writes every agent's reward; returns how many arrived in this step. Every
-// agent's move is worked out and the arrived ones' discarded, by selects: one
-// agent's arrival is as good as random to a branch.
-inline int StepGridAgents(const GridConfig& config, int num_agents, const int* actions, Pose* poses,
-                          const Cell* destinations, uint8_t* arrived, float* rewards) {
-  int arrivals = 0;
-  for (int i = 0; i < num_agents; ++i) {
-    const bool was = arrived[i] != 0;
-    const Pose moved = ApplyAction(poses[i], actions[i], config.width, config.height);
-    const Pose pose = {{was ? poses[i].cell.x : moved.cell.x, was ? poses[i].cell.y : moved.cell.y},
-                       was ? poses[i].heading : moved.heading};
-    poses[i] = pose;
-    const float dx = static_cast<float>(destinations[i].x - pose.cell.x);
-    const float dy = static_cast<float>(destinations[i].y - pose.cell.y);
-    const bool arrives = pose.cell == destinations[i];
-    float reward;
-    if (config.reward == RewardKind::kDistance) {
-      reward = -std::sqrt(dx * dx + dy * dy);  // Distance after the move (exact sums of squares: integers).
-    } else {
-      reward = arrives ? 0.0f : -1.0f;
-    }
-    rewards[i] = was ? 0.0f : reward;
-    arrived[i] = was | arrives;
-    arrivals += arrives & !was;
+// One agent's observation, ObservationSize(kMode) floats, every one written:
+// D - L, then (heading, full) the one-hot heading, then (full) L.
+template <ObservationMode kMode>
+inline void WriteGridObservationAs(const Pose& pose, const Cell& destination, float* o) {
+  o[0] = static_cast<float>(destination.x - pose.cell.x);
+  o[1] = static_cast<float>(destination.y - pose.cell.y);
+  if constexpr (kMode != ObservationMode::kDisplacement) {
+    for (int h = 0; h < kNumHeadings; ++h) o[2 + h] = 0.0f;
+    o[2 + pose.heading] = 1.0f;  // A store, not a branch on the heading.
   }
-  return arrivals;
+  if constexpr (kMode == ObservationMode::kFull) {
+    o[6] = static_cast<float>(pose.cell.x);
+    o[7] = static_cast<float>(pose.cell.y);
+  }
 }
 
-// Every agent's observation, agent i's ObservationSize(kMode) floats at
-// out + i * ObservationSize(kMode), every float written: D - L, then (heading,
-// full) the one-hot heading, then (full) L.
+// Every agent's observation, agent i's at out + i * ObservationSize(kMode).
 template <ObservationMode kMode>
 inline void WriteGridObservationsAs(int num_agents, const Pose* poses, const Cell* destinations, float* out) {
-  constexpr int size = ObservationSize(kMode);
   for (int i = 0; i < num_agents; ++i) {
-    float* o = out + i * size;
-    o[0] = static_cast<float>(destinations[i].x - poses[i].cell.x);
-    o[1] = static_cast<float>(destinations[i].y - poses[i].cell.y);
-    if constexpr (kMode != ObservationMode::kDisplacement) {
-      for (int h = 0; h < kNumHeadings; ++h) o[2 + h] = h == poses[i].heading ? 1.0f : 0.0f;
-    }
-    if constexpr (kMode == ObservationMode::kFull) {
-      o[6] = static_cast<float>(poses[i].cell.x);
-      o[7] = static_cast<float>(poses[i].cell.y);
-    }
+    WriteGridObservationAs<kMode>(poses[i], destinations[i], out + i * ObservationSize(kMode));
   }
 }
 
@@ -189,6 +178,47 @@ inline void WriteGridObservations(ObservationMode mode, int num_agents, const Po
       WriteGridObservationsAs<ObservationMode::kFull>(num_agents, poses, destinations, out);
       break;
   }
+}
+
+// One step of num_agents (config.num_agents; a caller may pass it as a
+// constant) with valid actions: each agent that had not arrived turns and
+// moves, and is rewarded by config.reward; one that had stays, rewarded 0.
+// Writes every agent's reward and its observation after the step (as
+// WriteGridObservationsAs), and returns how many arrived in this step.
+//
+// Every agent's move is worked out and an arrived one's discarded by
+// arithmetic, not branches (which agents have arrived is as good as random),
+// and the observation is written from the pose just computed rather than
+// read back from memory.
+template <ObservationMode kMode>
+inline int StepGridAgents(const GridConfig& config, int num_agents, const int* actions, Pose* poses,
+                          const Cell* destinations, uint8_t* arrived, float* rewards, float* observations) {
+  int arrivals = 0;
+  for (int i = 0; i < num_agents; ++i) {
+    const int was = arrived[i] != 0;
+    const int go = 1 - was;
+    const Pose old = poses[i];
+    const Cell destination = destinations[i];
+    const Pose moved = ApplyAction(old, actions[i], config.width, config.height);
+    const Pose pose = {{old.cell.x + go * (moved.cell.x - old.cell.x), old.cell.y + go * (moved.cell.y - old.cell.y)},
+                       old.heading + go * (moved.heading - old.heading)};
+    const float dx = static_cast<float>(destination.x - pose.cell.x);
+    const float dy = static_cast<float>(destination.y - pose.cell.y);
+    const int arrives = pose.cell == destination;
+    float reward;
+    if (config.reward == RewardKind::kDistance) {
+      reward = -std::sqrt(dx * dx + dy * dy);  // Distance after the move (exact sums of squares: integers).
+    } else {
+      reward = static_cast<float>(arrives) - 1.0f;  // 0 (+0.0) arriving, else -1.
+    }
+    WriteGridObservationAs<kMode>(pose, destination, observations + i * ObservationSize(kMode));
+    poses[i] = pose;
+    // An arrived agent's reward is +0.0: every bit of the reward masked off.
+    rewards[i] = std::bit_cast<float>(std::bit_cast<uint32_t>(reward) & (0u - static_cast<uint32_t>(go)));
+    arrived[i] = static_cast<uint8_t>(was | arrives);
+    arrivals += arrives & go;
+  }
+  return arrivals;
 }
 
 // The grid's spec: kNumActions named actions, every agent's observation of
