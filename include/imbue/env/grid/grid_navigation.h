@@ -5,6 +5,8 @@
 // terminated flags, and truncation at max_steps.
 
 #include <array>
+#include <bit>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -33,7 +35,14 @@ enum class RewardKind {
 const char* RewardKindName(RewardKind kind);
 bool ParseRewardKind(const std::string& name, RewardKind* kind);
 
-int ObservationSize(ObservationMode mode);
+constexpr int ObservationSize(ObservationMode mode) {
+  switch (mode) {
+    case ObservationMode::kDisplacement: return 2;
+    case ObservationMode::kHeading: return 6;  // 2 + kNumHeadings
+    case ObservationMode::kFull: return 8;     // 2 + kNumHeadings + 2
+  }
+  return 0;
+}
 const char* ObservationModeName(ObservationMode mode);
 bool ParseObservationMode(const std::string& name, ObservationMode* mode);
 
@@ -79,7 +88,138 @@ struct GridState {
   int step_count = 0;
   friend bool operator==(const GridState&, const GridState&) = default;
 };
-Pose ApplyAction(const Pose& pose, int action, int width, int height);
+
+// The tables above as arithmetic, which needs no memory reads (checked
+// against them at compile time).
+constexpr int ActionTurn(int action) { return action - 1; }
+constexpr int HeadingDx(int heading) { return (heading & 1) * (2 - heading); }
+constexpr int HeadingDy(int heading) { return (1 - (heading & 1)) * (1 - heading); }
+static_assert([] {
+  for (int a = 0; a < kNumActions; ++a) {
+    if (ActionTurn(a) != kActionTurn[a]) return false;
+  }
+  for (int h = 0; h < kNumHeadings; ++h) {
+    if (HeadingDx(h) != kHeadingDx[h] || HeadingDy(h) != kHeadingDy[h]) return false;
+  }
+  return true;
+}());
+
+// The turn, then the move one cell along the new heading unless it leaves
+// the grid. action in [0, kNumActions).
+inline Pose ApplyAction(const Pose& pose, int action, int width, int height) {
+  static_assert(kNumHeadings == 4, "headings wrap with & 3");
+  Pose next = pose;
+  next.heading = (pose.heading + ActionTurn(action) + kNumHeadings) & (kNumHeadings - 1);
+  const int dx = HeadingDx(next.heading);
+  const int dy = HeadingDy(next.heading);
+  // Whether a wall stops the move is as good as random to a branch: the
+  // move is taken times 0 or 1 (0 <= x < width and 0 <= y < height).
+  const int inside = (static_cast<unsigned>(pose.cell.x + dx) < static_cast<unsigned>(width)) &
+                     (static_cast<unsigned>(pose.cell.y + dy) < static_cast<unsigned>(height));
+  next.cell = {pose.cell.x + inside * dx, pose.cell.y + inside * dy};
+  return next;
+}
+
+// The grid's rules over one episode's agents (num_agents of each array),
+// the only place they are written: GridNavigation runs them on its own
+// state, the batched grid (grid_batch.h) on each copy's slice of its arrays
+// and straight into the vector environment's blocks.
+
+// Starts an episode: every agent at the start facing start_heading, not
+// arrived, toward a destination drawn from rng uniformly over every cell but
+// the start (the agents' draws in order).
+inline void StartGridEpisode(const GridConfig& config, Rng& rng, Pose* poses, Cell* destinations, uint8_t* arrived) {
+  const int cells = config.width * config.height;
+  const int start_index = config.start.y * config.width + config.start.x;
+  for (int i = 0; i < config.num_agents; ++i) {
+    poses[i] = {config.start, config.start_heading};
+    // Draw from cells-1 and skip the start.
+    int index = static_cast<int>(rng.UniformInt(static_cast<uint64_t>(cells - 1)));
+    if (index >= start_index) ++index;
+    destinations[i] = {index % config.width, index / config.width};
+    arrived[i] = 0;
+  }
+}
+
+// One agent's observation, ObservationSize(kMode) floats, every one written:
+// D - L, then (heading, full) the one-hot heading, then (full) L.
+template <ObservationMode kMode>
+inline void WriteGridObservationAs(const Pose& pose, const Cell& destination, float* o) {
+  o[0] = static_cast<float>(destination.x - pose.cell.x);
+  o[1] = static_cast<float>(destination.y - pose.cell.y);
+  if constexpr (kMode != ObservationMode::kDisplacement) {
+    for (int h = 0; h < kNumHeadings; ++h) o[2 + h] = 0.0f;
+    o[2 + pose.heading] = 1.0f;  // A store, not a branch on the heading.
+  }
+  if constexpr (kMode == ObservationMode::kFull) {
+    o[6] = static_cast<float>(pose.cell.x);
+    o[7] = static_cast<float>(pose.cell.y);
+  }
+}
+
+// Every agent's observation, agent i's at out + i * ObservationSize(kMode).
+template <ObservationMode kMode>
+inline void WriteGridObservationsAs(int num_agents, const Pose* poses, const Cell* destinations, float* out) {
+  for (int i = 0; i < num_agents; ++i) {
+    WriteGridObservationAs<kMode>(poses[i], destinations[i], out + i * ObservationSize(kMode));
+  }
+}
+
+inline void WriteGridObservations(ObservationMode mode, int num_agents, const Pose* poses, const Cell* destinations,
+                                  float* out) {
+  switch (mode) {
+    case ObservationMode::kDisplacement:
+      WriteGridObservationsAs<ObservationMode::kDisplacement>(num_agents, poses, destinations, out);
+      break;
+    case ObservationMode::kHeading:
+      WriteGridObservationsAs<ObservationMode::kHeading>(num_agents, poses, destinations, out);
+      break;
+    case ObservationMode::kFull:
+      WriteGridObservationsAs<ObservationMode::kFull>(num_agents, poses, destinations, out);
+      break;
+  }
+}
+
+// One step of num_agents (config.num_agents; a caller may pass it as a
+// constant) with valid actions: each agent that had not arrived turns and
+// moves, and is rewarded by config.reward; one that had stays, rewarded 0.
+// Writes every agent's reward and its observation after the step (as
+// WriteGridObservationsAs), and returns how many arrived in this step.
+//
+// Every agent's move is worked out and an arrived one's discarded by
+// arithmetic, not branches (which agents have arrived is as good as random),
+// and the observation is written from the pose just computed rather than
+// read back from memory.
+template <ObservationMode kMode>
+inline int StepGridAgents(const GridConfig& config, int num_agents, const int* actions, Pose* poses,
+                          const Cell* destinations, uint8_t* arrived, float* rewards, float* observations) {
+  int arrivals = 0;
+  for (int i = 0; i < num_agents; ++i) {
+    const int was = arrived[i] != 0;
+    const int go = 1 - was;
+    const Pose old = poses[i];
+    const Cell destination = destinations[i];
+    const Pose moved = ApplyAction(old, actions[i], config.width, config.height);
+    const Pose pose = {{old.cell.x + go * (moved.cell.x - old.cell.x), old.cell.y + go * (moved.cell.y - old.cell.y)},
+                       old.heading + go * (moved.heading - old.heading)};
+    const float dx = static_cast<float>(destination.x - pose.cell.x);
+    const float dy = static_cast<float>(destination.y - pose.cell.y);
+    const int arrives = pose.cell == destination;
+    float reward;
+    if (config.reward == RewardKind::kDistance) {
+      reward = -std::sqrt(dx * dx + dy * dy);  // Distance after the move (exact sums of squares: integers).
+    } else {
+      reward = static_cast<float>(arrives) - 1.0f;  // 0 (+0.0) arriving, else -1.
+    }
+    WriteGridObservationAs<kMode>(pose, destination, observations + i * ObservationSize(kMode));
+    poses[i] = pose;
+    // An arrived agent's reward is +0.0: every bit of the reward masked off.
+    rewards[i] = std::bit_cast<float>(std::bit_cast<uint32_t>(reward) & (0u - static_cast<uint32_t>(go)));
+    arrived[i] = static_cast<uint8_t>(was | arrives);
+    arrivals += arrives & go;
+  }
+  return arrivals;
+}
 
 // The grid's spec: kNumActions named actions, every agent's observation of
 // ObservationSize(config.observation) floats, success = arrival.
