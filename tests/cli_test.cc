@@ -649,7 +649,9 @@ TEST(Cli, ASecondProcessIsRefusedARunDirectoryInUse) {
   ASSERT_FALSE(pid.empty());
   pid.pop_back();
   // The holder has its lock once its pid is in the lock file.
-  for (int wait = 0; wait < 400 && (!fs::exists(fs::path(run) / "lock") || ReadAll(fs::path(run) / "lock") != pid);
+  // Up to 30 s: on a loaded machine a process can take seconds to start
+  // (the loop ends as soon as the lock is taken).
+  for (int wait = 0; wait < 3000 && (!fs::exists(fs::path(run) / "lock") || ReadAll(fs::path(run) / "lock") != pid);
        ++wait) {
     usleep(10000);
   }
