@@ -314,8 +314,8 @@ std::unique_ptr<EpisodeAnalyzer> PortfolioDefinition::MakeAnalyzer(const Analysi
 StatusOr<std::string> PortfolioDefinition::OracleReport(const AnalysisContext& context) const {
   const PortfolioConfig& c = config_;
   std::string out;
+  const MarketMoments moments = c.calibrated ? LongRunMoments(*c.calibrated) : MarketMoments{};
   if (c.calibrated) {
-    const MarketMoments moments = LongRunMoments(*c.calibrated);
     out += fmt::format("market: two regimes, stress {:.1f}% of months (mean spell {:.1f} months), Student-t tails "
                        "with {} degrees of freedom\n",
                        100.0 * c.calibrated->stress_share(), 1.0 / (1.0 - c.market.stress_persistence),
@@ -341,7 +341,6 @@ StatusOr<std::string> PortfolioDefinition::OracleReport(const AnalysisContext& c
     }
     out += fmt::format("agent {}: prior as a fixed mix: {}", i, mix);
     if (c.calibrated) {
-      const MarketMoments moments = LongRunMoments(*c.calibrated);
       // A fixed mix's monthly gross return is sum_j w_j exp(x_j); its log
       // growth is approximated to second order from the log-return moments.
       Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(prior.data(), c.num_assets());
