@@ -34,6 +34,7 @@ find_package(CLI11 REQUIRED)
 add_library(imbue
   src/core/thread_team.cc
   src/nn/matmul.cc
+  src/nn/matmul_bf16.cc
   src/env/env.cc
   src/env/registry.cc
   src/env/vector_env.cc

@@ -31,15 +31,31 @@ namespace {
 constexpr int kBatch = 256;
 
 // The compute settings of one benchmark: the matrix kernel its argument picks
-// (0 Eigen's, 1 the blocked one) with `threads` Eigen threads, applied with
-// nn::ScopedCompute; nullopt, and the benchmark skipped, where the build has
-// no blocked kernel.
+// (0 Eigen's, 1 the blocked one, 2 the bf16 one on every product, 3 the bf16
+// one on forward and input-gradient products only) with `threads` Eigen
+// threads, applied with nn::ScopedCompute; nullopt, and the benchmark
+// skipped, where the build lacks the kernel.
 std::optional<nn::ComputeSettings> ComputeFor(benchmark::State& state, int64_t choice, int threads) {
   if (choice == 1 && !nn::BlockedMatmulAvailable()) {
     state.SkipWithError("this build has no blocked kernel (it needs AVX-512 and IMBUE_NATIVE=ON)");
     return std::nullopt;
   }
+  if (choice >= 2 && !nn::Bf16MatmulAvailable()) {
+    state.SkipWithError("this build has no bf16 kernel (it needs AVX512-BF16 and IMBUE_NATIVE=ON)");
+    return std::nullopt;
+  }
+  if (choice >= 2) {
+    const nn::ProductRoles roles = choice == 2 ? nn::kAllProductRoles
+                                               : static_cast<nn::ProductRoles>(nn::ProductRole::kForward) |
+                                                     static_cast<nn::ProductRoles>(nn::ProductRole::kInputGradient);
+    return nn::ComputeSettings{nn::MatmulKernel::kBf16, threads, roles};
+  }
   return nn::ComputeSettings{choice == 1 ? nn::MatmulKernel::kBlocked : nn::MatmulKernel::kEigen, threads};
+}
+
+const char* KernelLabel(int64_t choice) {
+  static const char* const kLabels[] = {"eigen", "blocked", "bf16", "bf16 fwd+dx"};
+  return kLabels[choice];
 }
 
 // Agent-steps per second on the 6x6 grid; episodes reset as they end.
@@ -214,7 +230,7 @@ void BM_MaddpgUpdate(benchmark::State& state) {
   if (threading == 1) config.agent_threads = 2;
   if (threading == 2) config.batch_threads = 2;
   state.SetLabel(std::string(threading == 0 ? "1 thread" : threading == 1 ? "2 agent threads" : "2 batch threads") +
-                 (state.range(3) == 0 ? ", eigen" : ", blocked"));
+                 ", " + KernelLabel(state.range(3)));
   std::vector<AgentSpec> specs(agents, AgentSpec{{0.0, 0.6, 0.4}, 2.0});
   Maddpg maddpg(config, specs, 8, kNumActions, 1);
   ReplayBuffer replay(2048, agents, 8, kNumActions);
@@ -244,6 +260,13 @@ BENCHMARK(BM_MaddpgUpdate)
     ->Args({2, 700, 1, 0})
     ->Args({2, 700, 1, 1})
     ->Args({2, 700, 2, 1})
+    ->Args({1, 200, 0, 2})
+    ->Args({1, 200, 0, 3})
+    ->Args({1, 200, 2, 2})
+    ->Args({2, 700, 0, 2})
+    ->Args({2, 700, 0, 3})
+    ->Args({2, 700, 1, 2})
+    ->Args({2, 700, 2, 2})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -266,7 +289,7 @@ void BM_ReplaySample(benchmark::State& state) {
 BENCHMARK(BM_ReplaySample)->Arg(1)->Arg(2);
 
 // The ceiling: the update's dominant product, W [w, w] x X [w, 256], with each
-// matrix kernel (second argument: 0 Eigen's, 1 the blocked one), and the two
+// matrix kernel (second argument: 0 Eigen's, 1 the blocked one, 2 bf16), and the two
 // other products a backward pass runs (third: 0 W X, 1 W^T dY, 2 dY X^T into
 // a [w, w] gradient).
 void BM_MatrixProduct(benchmark::State& state) {
@@ -280,18 +303,20 @@ void BM_MatrixProduct(benchmark::State& state) {
   Eigen::MatrixXf w = Eigen::MatrixXf::Random(width, width), x = Eigen::MatrixXf::Random(width, kBatch);
   Eigen::MatrixXf y(width, kBatch), gradient = Eigen::MatrixXf::Zero(width, width);
   static const char* const kForms[] = {"W X", "W^T dY", "dY X^T"};
-  state.SetLabel(fmt::format("{}, {}", kForms[form], state.range(1) == 0 ? "eigen" : "blocked"));
+  state.SetLabel(fmt::format("{}, {}", kForms[form], KernelLabel(state.range(1))));
   for (auto _ : state) {
-    if (form == 0) nn::Multiply(w, nn::Op::kPlain, x, nn::Op::kPlain, y, false);
-    if (form == 1) nn::Multiply(w, nn::Op::kTransposed, x, nn::Op::kPlain, y, false);
-    if (form == 2) nn::Multiply(y, nn::Op::kPlain, x, nn::Op::kTransposed, gradient, true);
+    if (form == 0) nn::Multiply(w, nn::Op::kPlain, x, nn::Op::kPlain, y, false, nn::ProductRole::kForward);
+    if (form == 1) nn::Multiply(w, nn::Op::kTransposed, x, nn::Op::kPlain, y, false, nn::ProductRole::kInputGradient);
+    if (form == 2) {
+      nn::Multiply(y, nn::Op::kPlain, x, nn::Op::kTransposed, gradient, true, nn::ProductRole::kWeightGradient);
+    }
     benchmark::DoNotOptimize(y.data());
     benchmark::DoNotOptimize(gradient.data());
   }
   state.counters["FLOP/s"] = benchmark::Counter(2.0 * width * width * kBatch * state.iterations(),
                                                 benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_MatrixProduct)->ArgsProduct({{200, 700}, {0, 1}, {0, 1, 2}});
+BENCHMARK(BM_MatrixProduct)->ArgsProduct({{200, 700}, {0, 1, 2}, {0, 1, 2}});
 
 }  // namespace
 }  // namespace imbue

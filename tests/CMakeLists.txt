@@ -24,6 +24,7 @@ add_executable(imbue_tests
   resume_cli_test.cc
   thread_team_test.cc
   matmul_test.cc
+  matmul_bf16_test.cc
   memory_test.cc
   vector_env_test.cc
 )

@@ -8,12 +8,16 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdlib>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "imbue/config/config.h"
 #include "imbue/env/grid/grid_config.h"
 #include "imbue/env/vector_env.h"
+#include "imbue/nn/matmul.h"
 #include "imbue/train/trainer.h"
 
 extern "C" {
@@ -102,6 +106,29 @@ TEST(Allocation, NoHeapAllocationInsideAnIteration) {
         AllocationsDuring(trainer, 12);
         EXPECT_EQ(AllocationsDuring(trainer, 20), 0) << preset << ", " << regularizer << ", " << matmul;
       }
+    }
+  }
+}
+
+// The bf16 kernel packs both operands into per-thread buffers sized at
+// first use: none after the warm-up, alone, with the batch split, and with
+// agents side by side, at a width that crosses its depth blocks.
+TEST(Allocation, NoHeapAllocationOnTheBf16Kernel) {
+  if (!nn::Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  // {batch threads, agent threads}
+  const std::vector<std::pair<std::string, std::string>> threading = {{"1", "1"}, {"2", "1"}, {"1", "2"}};
+  for (const auto& [batch_threads, agent_threads] : threading) {
+    for (const std::string preset : {"paper-single", "paper-dual"}) {
+      if (agent_threads == "2" && preset == "paper-single") continue;
+      Trainer trainer(Preset(preset, {{"algo.hidden_width", "600"},
+                                      {"train.steps_per_iteration", "32"},
+                                      {"train.test_interval", "1"},
+                                      {"train.matmul", "\"bf16\""},
+                                      {"train.batch_threads", batch_threads},
+                                      {"train.agent_threads", agent_threads}}));
+      AllocationsDuring(trainer, 10);
+      EXPECT_EQ(AllocationsDuring(trainer, 6), 0)
+          << preset << ", " << batch_threads << " batch threads, " << agent_threads << " agent threads";
     }
   }
 }

@@ -465,6 +465,38 @@ TEST(Config, MatmulKernelChoice) {
   }
 }
 
+TEST(Config, Bf16KernelAndItsProducts) {
+  // bf16_products belongs to the bf16 kernel only, names real roles, and at least one.
+  const std::string stray = ParseError(With("train", "bf16_products = [\"forward\"]"));
+  EXPECT_NE(stray.find("train.bf16_products"), std::string::npos) << stray;
+  EXPECT_NE(stray.find("bf16"), std::string::npos) << stray;
+  if (nn::Bf16MatmulAvailable()) {
+    const RunConfig all = ParseOk(With("train", "matmul = \"bf16\""));
+    EXPECT_EQ(ResolveMatmulKernel(all.train), nn::MatmulKernel::kBf16);
+    EXPECT_EQ(ResolveComputeSettings(all.train).bf16_roles, nn::kDefaultBf16Roles);
+    const RunConfig some =
+        ParseOk(With("train", "matmul = \"bf16\"\nbf16_products = [\"forward\", \"input_gradient\"]"));
+    EXPECT_EQ(ResolveComputeSettings(some.train).bf16_roles,
+              static_cast<nn::ProductRoles>(nn::ProductRole::kForward) |
+                  static_cast<nn::ProductRoles>(nn::ProductRole::kInputGradient));
+    // Written back and read again to the same settings.
+    const RunConfig again = ParseOk(RunConfigToToml(some));
+    EXPECT_EQ(again.train.matmul, MatmulChoice::kBf16);
+    EXPECT_EQ(again.train.bf16_products, some.train.bf16_products);
+    const std::string role = ParseError(With("train", "matmul = \"bf16\"\nbf16_products = [\"backward\"]"));
+    EXPECT_NE(role.find("train.bf16_products"), std::string::npos) << role;
+    EXPECT_NE(role.find("\"backward\""), std::string::npos) << role;
+    const std::string none = ParseError(With("train", "matmul = \"bf16\"\nbf16_products = []"));
+    EXPECT_NE(none.find("at least one"), std::string::npos) << none;
+    const std::string threads = ParseError(With("train", "matmul = \"bf16\"\nthreads = 2"));
+    EXPECT_NE(threads.find("train.threads"), std::string::npos) << threads;
+  } else {
+    const std::string missing = ParseError(With("train", "matmul = \"bf16\""));
+    EXPECT_NE(missing.find("train.matmul"), std::string::npos) << missing;
+    EXPECT_NE(missing.find("AVX512-BF16"), std::string::npos) << missing;
+  }
+}
+
 TEST(Config, SigmaMustNotGrow) {
   const std::string error = ParseError(With("explore", "sigma_start = 0.1\nsigma_end = 0.5"));
   EXPECT_NE(error.find("sigma_end"), std::string::npos) << error;

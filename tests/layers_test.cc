@@ -4,7 +4,11 @@
 #include "imbue/nn/layers.h"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <string>
+#include <tuple>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -199,6 +203,57 @@ TEST(AllFinite, FindsEveryNonFiniteEntryAndNoFiniteOne) {
   m(4, 8) = std::nan("");
   EXPECT_FALSE(AllFinite(m.block(1, 1, 4, 8)));
   EXPECT_TRUE(AllFinite(m.block(0, 0, 4, 8)));
+}
+
+}  // namespace
+}  // namespace imbue::nn
+
+namespace imbue::nn {
+namespace {
+
+// The fused layers (bias and ReLU in the product's store, the ReLU mask in
+// the input gradient's) against the separate passes they replace, on every
+// kernel the build has, at shapes that take the tiles (one depth block and
+// several), the matrix-vector path, and Eigen's path below the tiles' sizes:
+// the same bits, NaN included, since checkpoints and golden runs rely on it.
+TEST(FusedLayers, GiveTheSeparatePassesBitsOnEveryKernel) {
+  std::vector<MatmulKernel> kernels = {MatmulKernel::kEigen};
+  if (BlockedMatmulAvailable()) kernels.push_back(MatmulKernel::kBlocked);
+  if (Bf16MatmulAvailable()) kernels.push_back(MatmulKernel::kBf16);
+  const MatmulKernel previous = CurrentMatmulKernel();
+  const int shapes[][3] = {{200, 8, 256}, {200, 200, 256}, {700, 700, 64}, {700, 300, 1}, {3, 200, 256}, {40, 3, 5}};
+  unsigned seed = 40;
+  for (MatmulKernel kernel : kernels) {
+    SetMatmulKernel(kernel);
+    for (const auto& shape : shapes) {
+      const int out = shape[0], in = shape[1], batch = shape[2];
+      std::srand(++seed);
+      const Eigen::MatrixXf w = Eigen::MatrixXf::Random(out, in);
+      const Eigen::VectorXf b = Eigen::VectorXf::Random(out);
+      Eigen::MatrixXf x = Eigen::MatrixXf::Random(in, batch);
+      x(0, 0) = std::numeric_limits<float>::quiet_NaN();  // kept by both, through the ReLU
+      Eigen::MatrixXf separate, fused;
+      LinearForward(w, b, x, separate);
+      ReluForward(separate, separate);
+      LinearReluForward(w, b, x, fused);
+      const std::string what = ::testing::PrintToString(std::make_tuple(static_cast<int>(kernel), out, in, batch));
+      ASSERT_EQ(fused.rows(), out) << what;
+      EXPECT_EQ(std::memcmp(fused.data(), separate.data(), fused.size() * sizeof(float)), 0) << what;
+      EXPECT_TRUE(std::isnan(fused(0, 0))) << what;
+
+      // The input gradient below a ReLU layer whose output is x (zeros where clamped).
+      const Eigen::MatrixXf y = x.cwiseMax(0.0f);
+      const Eigen::MatrixXf dy = Eigen::MatrixXf::Random(out, batch);
+      Eigen::MatrixXf dx_separate, dx_fused;
+      LinearBackwardInput(w, dy, dx_separate);
+      ReluBackward(y, dx_separate, dx_separate);
+      LinearBackwardInputRelu(w, dy, y, dx_fused);
+      ASSERT_EQ(dx_fused.rows(), in) << what;
+      EXPECT_EQ(std::memcmp(dx_fused.data(), dx_separate.data(), dx_fused.size() * sizeof(float)), 0) << what;
+      EXPECT_GT((dx_fused.array() == 0).count(), 0) << what;  // the mask did zero entries
+    }
+  }
+  SetMatmulKernel(previous);
 }
 
 }  // namespace

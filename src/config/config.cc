@@ -140,6 +140,15 @@ void ReadExplore(const toml::table& table, RunConfig& config) {
   reader.RejectUnknownKeys();
 }
 
+std::string ProductRolesToToml(nn::ProductRoles roles) {
+  std::string out;
+  for (nn::ProductRole role :
+       {nn::ProductRole::kForward, nn::ProductRole::kInputGradient, nn::ProductRole::kWeightGradient}) {
+    if (nn::Includes(roles, role)) out += (out.empty() ? "" : ", ") + TomlString(nn::ProductRoleName(role));
+  }
+  return "[" + out + "]";
+}
+
 void ReadTrain(const toml::table& table, RunConfig& config) {
   TableReader reader(table, "train");
   TrainConfig& train = config.train;
@@ -152,7 +161,22 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
-  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "eigen"});
+  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "bf16", "eigen"});
+  if (const toml::node* node = reader.Find("bf16_products")) {
+    if (train.matmul != MatmulChoice::kBf16) {
+      reader.Fail("bf16_products", *node, "no bf16_products unless 'train.matmul' = \"bf16\"");
+    }
+    train.bf16_products = 0;
+    for (const std::string& name : reader.Strings("bf16_products", *node, 0)) {
+      nn::ProductRole role;
+      if (!ParseProductRole(name, &role)) {
+        reader.Fail("bf16_products", *node,
+                    "an array of \"forward\", \"input_gradient\", \"weight_gradient\", got \"" + name + "\"");
+      }
+      train.bf16_products |= static_cast<nn::ProductRoles>(role);
+    }
+    if (train.bf16_products == 0) reader.Fail("bf16_products", *node, "at least one product");
+  }
   reader.RejectUnknownKeys();
 }
 
@@ -215,6 +239,15 @@ RunConfig ReadRunConfig(const toml::table& root) {
     throw ConfigError("'train.matmul' = \"blocked\": this build has no blocked kernel, which needs a CPU with "
                       "AVX-512 and IMBUE_NATIVE=ON; use \"auto\" or \"eigen\"");
   }
+  if (config.train.matmul == MatmulChoice::kBf16 && !nn::Bf16MatmulAvailable()) {
+    throw ConfigError("'train.matmul' = \"bf16\": this build has no bf16 kernel, which needs a CPU with "
+                      "AVX512-BF16 and IMBUE_NATIVE=ON; use \"auto\", \"blocked\" or \"eigen\"");
+  }
+  if (config.train.matmul == MatmulChoice::kBf16 && config.train.threads > 1) {
+    throw ConfigError(fmt::format("'train.matmul' = \"bf16\" with 'train.threads' = {}: Eigen's threads split "
+                                  "only Eigen's products; use train.batch_threads",
+                                  config.train.threads));
+  }
   if (config.train.matmul == MatmulChoice::kBlocked && config.train.threads > 1) {
     throw ConfigError(fmt::format("'train.matmul' = \"blocked\" with 'train.threads' = {}: Eigen's threads split "
                                   "only Eigen's products; use \"eigen\", or train.batch_threads",
@@ -238,13 +271,14 @@ const char* MatmulChoiceName(MatmulChoice choice) {
   switch (choice) {
     case MatmulChoice::kAuto: return "auto";
     case MatmulChoice::kBlocked: return "blocked";
+    case MatmulChoice::kBf16: return "bf16";
     case MatmulChoice::kEigen: return "eigen";
   }
   return "auto";
 }
 
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice) {
-  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kEigen}) {
+  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kBf16, MatmulChoice::kEigen}) {
     if (name == MatmulChoiceName(c)) {
       *choice = c;
       return true;
@@ -260,12 +294,13 @@ MaddpgConfig ModelConfig(const RunConfig& config) {
 }
 
 nn::ComputeSettings ResolveComputeSettings(const TrainConfig& train) {
-  return {ResolveMatmulKernel(train), train.threads};
+  return {ResolveMatmulKernel(train), train.threads, train.bf16_products};
 }
 
 nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train) {
   switch (train.matmul) {
     case MatmulChoice::kBlocked: return nn::MatmulKernel::kBlocked;
+    case MatmulChoice::kBf16: return nn::MatmulKernel::kBf16;
     case MatmulChoice::kEigen: return nn::MatmulKernel::kEigen;
     case MatmulChoice::kAuto: break;
   }
@@ -457,6 +492,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("agent_threads", std::to_string(algo.agent_threads));
   line("batch_threads", std::to_string(algo.batch_threads));
   line("matmul", TomlString(MatmulChoiceName(train.matmul)));
+  if (train.matmul == MatmulChoice::kBf16) line("bf16_products", ProductRolesToToml(train.bf16_products));
   return out;
 }
 

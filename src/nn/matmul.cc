@@ -14,6 +14,8 @@
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
+
+#include "simd_blocks.h"
 #endif
 
 namespace imbue::nn {
@@ -28,6 +30,7 @@ constexpr bool kBlockedBuilt = false;
 // Per thread, so that two trainers in one process (bindings, in-process
 // sweeps) each run on their own kernel. Constant-initialized: no allocation.
 thread_local MatmulKernel current_kernel = kBlockedBuilt ? MatmulKernel::kBlocked : MatmulKernel::kEigen;
+thread_local ProductRoles current_bf16_roles = kDefaultBf16Roles;
 
 }  // namespace
 
@@ -39,10 +42,37 @@ void SetMatmulKernel(MatmulKernel kernel) {
   if (kernel == MatmulKernel::kBlocked && !BlockedMatmulAvailable()) {
     throw std::invalid_argument("the blocked matrix kernel needs a build for a CPU with AVX-512 (IMBUE_NATIVE=ON)");
   }
+  if (kernel == MatmulKernel::kBf16 && !Bf16MatmulAvailable()) {
+    throw std::invalid_argument(
+        "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+  }
   current_kernel = kernel;
 }
 
 MatmulKernel CurrentMatmulKernel() { return current_kernel; }
+
+const char* ProductRoleName(ProductRole role) {
+  switch (role) {
+    case ProductRole::kForward: return "forward";
+    case ProductRole::kInputGradient: return "input_gradient";
+    case ProductRole::kWeightGradient: return "weight_gradient";
+  }
+  return "?";
+}
+
+bool ParseProductRole(const std::string& name, ProductRole* role) {
+  for (ProductRole r : {ProductRole::kForward, ProductRole::kInputGradient, ProductRole::kWeightGradient}) {
+    if (name == ProductRoleName(r)) {
+      *role = r;
+      return true;
+    }
+  }
+  return false;
+}
+
+void SetBf16Roles(ProductRoles roles) { current_bf16_roles = roles & kAllProductRoles; }
+
+ProductRoles CurrentBf16Roles() { return current_bf16_roles; }
 
 int CurrentEigenThreads() {
 #if defined(_OPENMP)
@@ -62,19 +92,38 @@ void SetEigenThreads(int threads) {
 #endif
 }
 
+void ApplyEpilogue(const Epilogue& epilogue, float* c, Eigen::Index ldc, Eigen::Index rows, Eigen::Index cols) {
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    float* column = c + j * ldc;
+    const float* positive = epilogue.positive != nullptr ? epilogue.positive + j * epilogue.positive_stride : nullptr;
+    for (Eigen::Index i = 0; i < rows; ++i) {
+      float value = column[i];
+      if (epilogue.bias != nullptr) value = value + epilogue.bias[i];
+      if (epilogue.relu) value = std::max(value, 0.0f);  // NaN kept, as Eigen's cwiseMax
+      if (positive != nullptr && !(positive[i] > 0.0f)) value = 0.0f;
+      column[i] = value;
+    }
+  }
+}
+
 ScopedCompute::ScopedCompute(const ComputeSettings& settings)
-    : previous_{CurrentMatmulKernel(), CurrentEigenThreads()} {
+    : previous_{CurrentMatmulKernel(), CurrentEigenThreads(), CurrentBf16Roles()} {
   SetMatmulKernel(settings.kernel);
   SetEigenThreads(settings.threads);
+  SetBf16Roles(settings.bf16_roles);
 }
 
 ScopedCompute::~ScopedCompute() {
   current_kernel = previous_.kernel;
+  current_bf16_roles = previous_.bf16_roles;
   SetEigenThreads(previous_.threads);
 }
 
 #if defined(__AVX512F__)
 namespace {
+
+using simd::RowMask;
+using simd::Transpose16x16;
 
 using Index = Eigen::Index;
 
@@ -89,39 +138,6 @@ constexpr Index kTileCols = 12;
 // depths 128-384 and row blocks 64-256 on the update's shapes.
 constexpr Index kDepthBlock = 256;
 constexpr Index kRowBlock = 128;
-
-__mmask16 RowMask(Index rows) { return rows >= 16 ? __mmask16(0xFFFF) : rows <= 0 ? 0 : __mmask16((1u << rows) - 1); }
-
-// Transposes a 16 x 16 block held as 16 rows: afterwards rows[j][i] is the
-// old rows[i][j]. Three rounds of shuffles: 32-bit pairs, 64-bit pairs, then
-// 128-bit lanes.
-void Transpose16x16(__m512 rows[16]) {
-  __m512 pairs[16];
-  for (int i = 0; i < 8; ++i) {
-    pairs[2 * i] = _mm512_unpacklo_ps(rows[2 * i], rows[2 * i + 1]);
-    pairs[2 * i + 1] = _mm512_unpackhi_ps(rows[2 * i], rows[2 * i + 1]);
-  }
-  // quads[4 i + q], lane L: element 4 L + q of rows 4 i .. 4 i + 3.
-  __m512 quads[16];
-  for (int i = 0; i < 4; ++i) {
-    const __m512d lo = _mm512_castps_pd(pairs[4 * i]), lo2 = _mm512_castps_pd(pairs[4 * i + 2]);
-    const __m512d hi = _mm512_castps_pd(pairs[4 * i + 1]), hi2 = _mm512_castps_pd(pairs[4 * i + 3]);
-    quads[4 * i + 0] = _mm512_castpd_ps(_mm512_unpacklo_pd(lo, lo2));
-    quads[4 * i + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(lo, lo2));
-    quads[4 * i + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(hi, hi2));
-    quads[4 * i + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(hi, hi2));
-  }
-  for (int q = 0; q < 4; ++q) {
-    const __m512 low_lanes_0 = _mm512_shuffle_f32x4(quads[q], quads[4 + q], 0x44);
-    const __m512 high_lanes_0 = _mm512_shuffle_f32x4(quads[q], quads[4 + q], 0xEE);
-    const __m512 low_lanes_1 = _mm512_shuffle_f32x4(quads[8 + q], quads[12 + q], 0x44);
-    const __m512 high_lanes_1 = _mm512_shuffle_f32x4(quads[8 + q], quads[12 + q], 0xEE);
-    rows[q] = _mm512_shuffle_f32x4(low_lanes_0, low_lanes_1, 0x88);
-    rows[4 + q] = _mm512_shuffle_f32x4(low_lanes_0, low_lanes_1, 0xDD);
-    rows[8 + q] = _mm512_shuffle_f32x4(high_lanes_0, high_lanes_1, 0x88);
-    rows[12 + q] = _mm512_shuffle_f32x4(high_lanes_0, high_lanes_1, 0xDD);
-  }
-}
 
 // Writes the transpose of `count` stored vectors of `depth` contiguous floats
 // (source(v) + k, v < count <= 16) as depth rows of `width` floats at
@@ -197,9 +213,10 @@ void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index col0, Index co
 // transposed one, or a packed panel with stride 12). A 12-column panel of
 // depth 256 is 12 KB and stays in L1 while the kernel walks the row panels,
 // so packing B would only copy it.
+// A non-null epilogue (offset to this tile) finishes each entry as it is stored.
 template <bool kAccumulate, bool kLowerHalf, bool kColumnsContiguous>
 void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs, Index rhs_stride, float* c,
-          Index ldc, Index rows, Index cols) {
+          Index ldc, Index rows, Index cols, const Epilogue* epilogue) {
   __m512 upper[kTileCols];
   __m512 lower[kTileCols];
   for (Index j = 0; j < kTileCols; ++j) {
@@ -223,17 +240,19 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
     if constexpr (kAccumulate) {
       upper[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(upper_mask, column), upper[j]);
     }
+    if (epilogue != nullptr) upper[j] = simd::FinishEntries(*epilogue, upper[j], upper_mask, 0, j);
     _mm512_mask_storeu_ps(column, upper_mask, upper[j]);
     if constexpr (kLowerHalf) {
       if constexpr (kAccumulate) {
         lower[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(lower_mask, column + 16), lower[j]);
       }
+      if (epilogue != nullptr) lower[j] = simd::FinishEntries(*epilogue, lower[j], lower_mask, 16, j);
       _mm512_mask_storeu_ps(column + 16, lower_mask, lower[j]);
     }
   }
 }
 
-using TileFn = void (*)(Index, const float*, const float*, Index, float*, Index, Index, Index);
+using TileFn = void (*)(Index, const float*, const float*, Index, float*, Index, Index, Index, const Epilogue*);
 
 template <bool kColumnsContiguous>
 TileFn TileFor(bool accumulate, Index rows) {
@@ -354,7 +373,8 @@ void MatrixVector(const float* a, Index lda, Index m, Index depth, const float* 
 
 }  // namespace
 
-void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
+                   const Epilogue& epilogue) {
   const Index m = a.op_rows();
   const Index n = b.op_cols();
   const Index depth = a.op_cols();
@@ -366,10 +386,12 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
     if (!accumulate) {
       for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
     }
+    if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, n);
     return;
   }
   if (n == 1 && !a.transposed && !b.transposed) {
     MatrixVector(a.data, a.outer_stride, m, depth, b.data, c, accumulate);
+    if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, 1);
     return;
   }
   PackBuffers& buffers = ThreadPackBuffers();
@@ -390,6 +412,8 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
     const Index steps = std::min(depth_block, depth - k0);
     if (full_cols < n) PackRhs(b, k0, steps, full_cols, n - full_cols, packed_rhs);
     const bool add = accumulate || k0 > 0;
+    // The epilogue finishes each entry as its last depth block is stored.
+    const bool finish = !epilogue.empty() && k0 + depth_block >= depth;
     for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
       const Index rows = std::min(kRowBlock, m - row0);
       PackLhs(a, row0, rows, k0, steps, packed_lhs);
@@ -399,14 +423,16 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
           const Index tile_rows = std::min(kTileRows, rows - ip);
           const float* lhs = packed_lhs + ip * steps;
           float* tile = c + (row0 + ip) + jp * ldc;
+          const Epilogue tile_epilogue = simd::TileEpilogue(epilogue, row0 + ip, jp);
+          const Epilogue* ends = finish ? &tile_epilogue : nullptr;
           if (jp >= full_cols) {
-            TileFor<false>(add, tile_rows)(steps, lhs, packed_rhs, kTileCols, tile, ldc, tile_rows, tile_cols);
+            TileFor<false>(add, tile_rows)(steps, lhs, packed_rhs, kTileCols, tile, ldc, tile_rows, tile_cols, ends);
           } else if (b.transposed) {
             TileFor<false>(add, tile_rows)(steps, lhs, b.data + jp + k0 * b.outer_stride, b.outer_stride, tile, ldc,
-                                           tile_rows, tile_cols);
+                                           tile_rows, tile_cols, ends);
           } else {
             TileFor<true>(add, tile_rows)(steps, lhs, b.data + k0 + jp * b.outer_stride, b.outer_stride, tile, ldc,
-                                          tile_rows, tile_cols);
+                                          tile_rows, tile_cols, ends);
           }
         }
       }
@@ -416,7 +442,7 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
 
 #else
 
-void BlockedMatmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool) {
+void BlockedMatmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
   throw std::invalid_argument("the blocked matrix kernel needs a build for a CPU with AVX-512 (IMBUE_NATIVE=ON)");
 }
 

@@ -21,10 +21,11 @@
 namespace imbue {
 
 // Which kernel computes the networks' matrix products (nn/matmul.h): the
-// blocked AVX-512 kernel, Eigen's products, or kAuto, the blocked kernel
+// blocked AVX-512 kernel, the bf16 kernel (AVX512-BF16, for the products
+// train.bf16_products names), Eigen's products, or kAuto, the blocked kernel
 // where the build has it and Eigen's products where it does not or where
 // train.threads asks for Eigen's threads.
-enum class MatmulChoice { kAuto, kBlocked, kEigen };
+enum class MatmulChoice { kAuto, kBlocked, kBf16, kEigen };
 const char* MatmulChoiceName(MatmulChoice choice);
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice);
 
@@ -37,6 +38,7 @@ struct TrainConfig {
   int checkpoint_interval = 0;     // Iterations between checkpoints (0: only at the end).
   int threads = 1;                 // Eigen threads inside each matrix product.
   MatmulChoice matmul = MatmulChoice::kAuto;
+  nn::ProductRoles bf16_products = nn::kDefaultBf16Roles;  // Read only where matmul is kBf16.
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
 };
 

@@ -40,14 +40,14 @@ void LinearForward(const W& w, const B& b, const X& x, Y&& y) {
 // dW += dy x^T; db += rowsum(dy)
 template <class DY, class X, class DW, class DB>
 void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db) {
-  Multiply(dy, Op::kPlain, x, Op::kTransposed, dw, /*accumulate=*/true);
+  Multiply(dy, Op::kPlain, x, Op::kTransposed, dw, /*accumulate=*/true, ProductRole::kWeightGradient);
   db.noalias() += dy.rowwise().sum();
 }
 
 // dx = W^T dy
 template <class W, class DY, class DX>
 void LinearBackwardInput(const W& w, const DY& dy, DX&& dx) {
-  Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false);
+  Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient);
 }
 
 // y = max(x, 0)
@@ -101,6 +101,38 @@ void SoftmaxBackward(const Y& y, const DY& dy, DX&& dx) {
   for (Eigen::Index b = 0; b < y.cols(); ++b) {
     const auto inner = y.col(b).dot(dy.col(b));
     dx.col(b) = (y.col(b).array() * (dy.col(b).array() - inner)).matrix();
+  }
+}
+
+// y = max(W x + b, 0): a hidden layer, its bias and ReLU applied as the
+// product stores each entry (nn::Epilogue), the same bits as LinearForward
+// then ReluForward.
+template <class W, class B, class X, class Y>
+void LinearReluForward(const W& w, const B& b, const X& x, Y&& y) {
+  if constexpr (std::is_same_v<typename std::decay_t<Y>::Scalar, float>) {
+    Epilogue epilogue;
+    epilogue.bias = b.data();
+    epilogue.relu = true;
+    Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false, ProductRole::kForward, epilogue);
+  } else {
+    LinearForward(w, b, x, y);
+    ReluForward(y, y);
+  }
+}
+
+// dx = (W^T dy) * [y > 0]: the input gradient of a layer whose input y is a
+// ReLU's output, masked as the product stores it; the same bits as
+// LinearBackwardInput then ReluBackward.
+template <class W, class DY, class Y, class DX>
+void LinearBackwardInputRelu(const W& w, const DY& dy, const Y& y, DX&& dx) {
+  if constexpr (std::is_same_v<typename std::decay_t<DX>::Scalar, float>) {
+    Epilogue epilogue;
+    epilogue.positive = y.data();
+    epilogue.positive_stride = y.outerStride();
+    Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient, epilogue);
+  } else {
+    LinearBackwardInput(w, dy, dx);
+    ReluBackward(y, dx, dx);
   }
 }
 

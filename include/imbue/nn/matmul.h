@@ -9,6 +9,14 @@
 // registers; it reaches 150-170 GFLOP/s on the same products. It exists only
 // in builds for a CPU with AVX-512 (IMBUE_NATIVE on such a machine).
 //
+// The bf16 kernel (matmul_bf16.cc) has the blocked kernel's tiling but rounds
+// both operands to bfloat16 as it packs them and sums their products in fp32
+// with AVX512-BF16's vdpbf16ps, two depth steps per instruction. It exists in
+// builds for a CPU with AVX512-BF16. It computes only the products whose role
+// (forward, input gradient, weight gradient) the calling thread's settings
+// name; the rest, and one-column products, take the blocked fp32 kernel.
+// Master weights, gradients and Adam's moments stay fp32 throughout.
+//
 // The two round differently, so a run's numbers depend on the kernel; each is
 // deterministic for a given build. The kernel, and the number of threads
 // Eigen's products use, are settings of the calling thread: a trainer applies
@@ -16,25 +24,46 @@
 // everything it runs, so two trainers in one process never change each
 // other's numbers.
 
+#include <stdexcept>
+#include <string>
 #include <type_traits>
 
 #include <Eigen/Core>
 
 namespace imbue::nn {
 
-enum class MatmulKernel { kEigen, kBlocked };
+enum class MatmulKernel { kEigen, kBlocked, kBf16 };
 
-// True in builds that contain the blocked kernel.
+// What a product computes in a network's step (layers.h): y = W x, the
+// input gradient W^T dy, or the weight gradient dy x^T.
+enum class ProductRole : unsigned { kForward = 1, kInputGradient = 2, kWeightGradient = 4 };
+// A set of roles, as a bit mask of ProductRole values.
+using ProductRoles = unsigned;
+inline constexpr ProductRoles kAllProductRoles = 7;
+constexpr bool Includes(ProductRoles roles, ProductRole role) { return (roles & static_cast<unsigned>(role)) != 0; }
+// "forward", "input_gradient", "weight_gradient".
+const char* ProductRoleName(ProductRole role);
+bool ParseProductRole(const std::string& name, ProductRole* role);
+
+// True in builds that contain the blocked kernel, the bf16 kernel.
 bool BlockedMatmulAvailable();
+bool Bf16MatmulAvailable();
 
 // The blocked kernel where the build has it, else Eigen's.
 MatmulKernel DefaultMatmulKernel();
 
 // The kernel the products below use from now on in the calling thread (a new
 // thread starts on DefaultMatmulKernel()). kBlocked where it is not available
-// is std::invalid_argument.
+// is std::invalid_argument, and so is kBf16 where it is not.
 void SetMatmulKernel(MatmulKernel kernel);
 MatmulKernel CurrentMatmulKernel();
+
+// The products the bf16 kernel computes from now on in the calling thread
+// (default: kDefaultBf16Roles). Only read while the kernel is kBf16.
+void SetBf16Roles(ProductRoles roles);
+ProductRoles CurrentBf16Roles();
+// Measured (docs/performance.md): every role, bf16.
+inline constexpr ProductRoles kDefaultBf16Roles = kAllProductRoles;
 
 // How a trainer or a loaded model computes: the kernel, and the threads that
 // Eigen's products may split over (OpenMP's per-thread setting, which Eigen
@@ -42,6 +71,7 @@ MatmulKernel CurrentMatmulKernel();
 struct ComputeSettings {
   MatmulKernel kernel = DefaultMatmulKernel();
   int threads = 1;
+  ProductRoles bf16_roles = kDefaultBf16Roles;  // Where kernel is kBf16.
 };
 
 // Applies settings to the calling thread for its lifetime, then restores
@@ -56,6 +86,25 @@ class ScopedCompute {
  private:
   ComputeSettings previous_;
 };
+
+// What a product's store does before it writes C = op(A) op(B), for a
+// layer's forward pass (add the bias per row, then ReLU) or a ReLU layer's
+// input gradient (keep an entry only where the layer's output was positive).
+// The blocked kernels apply it to the tile in registers, sparing the passes
+// over C that would follow; the other paths apply it after the product. The
+// operations and their order are those of the separate passes (layers.h), so
+// the result is the same bit for bit. Only for products that assign C.
+struct Epilogue {
+  const float* bias = nullptr;          // [rows of C], added to every column.
+  bool relu = false;                    // Then max(0, .), NaN kept.
+  const float* positive = nullptr;      // [rows, cols of C] at stride positive_stride:
+  Eigen::Index positive_stride = 0;     // C(i, j) kept where positive(i, j) > 0, else 0.
+
+  bool empty() const { return bias == nullptr && !relu && positive == nullptr; }
+};
+
+// The epilogue on C [rows, cols] at stride ldc, as a pass of its own.
+void ApplyEpilogue(const Epilogue& epilogue, float* c, Eigen::Index ldc, Eigen::Index rows, Eigen::Index cols);
 
 // A column-major float matrix with unit inner stride, used as op(M): its
 // transpose when transposed is set.
@@ -75,7 +124,16 @@ struct MatmulOperand {
 // BlockedMatmulAvailable(). One plain column of B takes a matrix-vector path
 // that packs nothing. Each thread packs into its own buffers, which grow
 // on first use and are then reused, so repeated shapes allocate nothing.
-void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate);
+void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate,
+                   const Epilogue& epilogue = {});
+
+// The same product on the bf16 kernel: op(A) and op(B) rounded to bf16 (to
+// nearest even; subnormal inputs flush to zero), products summed in fp32.
+// Each entry is within about 2^-8 sum_k |a_ik b_kj| of the exact product.
+// Callers check Bf16MatmulAvailable(). Its buffers, per thread, grow on
+// first use and are then reused.
+void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate,
+                const Epilogue& epilogue = {});
 
 // Below these sizes the blocked kernel's padding to 32 x 12 tiles costs more
 // than it saves (an output layer has 1-3 rows, an input layer a few columns).
@@ -103,22 +161,50 @@ MatmulOperand Operand(const T& m, bool transposed) {
 
 enum class Op { kPlain, kTransposed };
 
-// c = op(a) op(b), or c += op(a) op(b) when accumulate, on the current kernel.
-// c must not alias a or b. Expressions the blocked kernel cannot read, shapes
-// below its minimum sizes, and scalar types other than float take Eigen's path.
+// c = op(a) op(b), or c += op(a) op(b) when accumulate, on the current kernel;
+// role says which product of a network step it is, for the bf16 kernel;
+// epilogue, where not empty (and c is assigned), finishes each entry.
+// c must not alias a or b. Expressions the blocked kernels cannot read, shapes
+// below their minimum sizes, and scalar types other than float take Eigen's path.
 template <class A, class B, class C>
-void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate) {
+void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate,
+              ProductRole role = ProductRole::kForward, const Epilogue& epilogue = {}) {
   using CT = std::remove_reference_t<C>;
   if constexpr (detail::kPlainFloatStorage<A> && detail::kPlainFloatStorage<B> && detail::kPlainFloatStorage<CT>) {
+    const MatmulKernel kernel = CurrentMatmulKernel();
     const MatmulOperand lhs = detail::Operand(a, op_a == Op::kTransposed);
     const MatmulOperand rhs = detail::Operand(b, op_b == Op::kTransposed);
-    // One plain column (a rollout's step) takes the kernel's matrix-vector path.
+    // One plain column (a rollout's step) takes the fp32 kernel's matrix-vector path.
     const bool matrix_vector = rhs.op_cols() == 1 && !lhs.transposed && !rhs.transposed;
-    if (CurrentMatmulKernel() == MatmulKernel::kBlocked && lhs.op_cols() >= kBlockedMinDepth &&
-        (matrix_vector || (lhs.op_rows() >= kBlockedMinRows && rhs.op_cols() >= kBlockedMinCols))) {
+    const bool tiles_pay = lhs.op_rows() >= kBlockedMinRows && rhs.op_cols() >= kBlockedMinCols;
+    if (kernel != MatmulKernel::kEigen && lhs.op_cols() >= kBlockedMinDepth && (matrix_vector || tiles_pay)) {
       if (!accumulate) c.resize(lhs.op_rows(), rhs.op_cols());
-      BlockedMatmul(lhs, rhs, c.data(), c.outerStride(), accumulate);
+      if (kernel == MatmulKernel::kBf16 && !matrix_vector && Includes(CurrentBf16Roles(), role)) {
+        Bf16Matmul(lhs, rhs, c.data(), c.outerStride(), accumulate, epilogue);
+      } else {
+        BlockedMatmul(lhs, rhs, c.data(), c.outerStride(), accumulate, epilogue);
+      }
       return;
+    }
+  }
+  if (!epilogue.empty()) {
+    // Eigen's product, then the epilogue's pass: the same operations as the
+    // separate passes. Only plain float storage reaches here with one.
+    if constexpr (detail::kPlainFloatStorage<CT>) {
+      const auto finish = [&] { ApplyEpilogue(epilogue, c.data(), c.outerStride(), c.rows(), c.cols()); };
+      if (op_a == Op::kPlain && op_b == Op::kPlain) {
+        c.noalias() = a * b;
+      } else if (op_a == Op::kPlain) {
+        c.noalias() = a * b.transpose();
+      } else if (op_b == Op::kPlain) {
+        c.noalias() = a.transpose() * b;
+      } else {
+        c.noalias() = a.transpose() * b.transpose();
+      }
+      finish();
+      return;
+    } else {
+      throw std::invalid_argument("Multiply: an epilogue needs a result in plain float storage");
     }
   }
   const auto product = [&](const auto& lhs, const auto& rhs) {

@@ -100,8 +100,12 @@ class BasicMlp {
     for (int k = 0; k < num_layers(); ++k) {
       MatrixS& out = activations_[k + 1];
       out.resize(layers_[k].out, x.cols());
-      LinearForward(weights(k), bias(k), activations_[k], out);
-      Activate(k, out);
+      if (k < num_layers() - 1) {
+        LinearReluForward(weights(k), bias(k), activations_[k], out);
+      } else {
+        LinearForward(weights(k), bias(k), activations_[k], out);
+        ActivateOutput(out);
+      }
     }
     return activations_.back();
   }
@@ -117,12 +121,19 @@ class BasicMlp {
     for (int k = 0; k < num_layers(); ++k) {
       MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
       out.resize(layers_[k].out, x.cols());
+      const auto layer = [&](const auto& input) {
+        if (k < num_layers() - 1) {
+          LinearReluForward(weights(k), bias(k), input, out);
+        } else {
+          LinearForward(weights(k), bias(k), input, out);
+          ActivateOutput(out);
+        }
+      };
       if (k == 0) {
-        LinearForward(weights(k), bias(k), x, out);
+        layer(x);
       } else {
-        LinearForward(weights(k), bias(k), *in, out);
+        layer(*in);
       }
-      Activate(k, out);
       in = &out;
     }
   }
@@ -151,8 +162,8 @@ class BasicMlp {
       }
       MatrixS& below = deltas_[k - 1];
       below.resize(layers_[k].in, deltas_[k].cols());
-      LinearBackwardInput(weights(k), deltas_[k], below);
-      ReluBackward(activations_[k], below, below);
+      // Layer k's input is layer k - 1's ReLU output.
+      LinearBackwardInputRelu(weights(k), deltas_[k], activations_[k], below);
     }
   }
 
@@ -165,10 +176,8 @@ class BasicMlp {
 
   Eigen::Index WeightCount(int k) const { return static_cast<Eigen::Index>(layers_[k].in) * layers_[k].out; }
 
-  void Activate(int k, MatrixS& out) const {
-    if (k < num_layers() - 1) {
-      ReluForward(out, out);
-    } else if (shape_.output_activation == OutputActivation::kSoftmax) {
+  void ActivateOutput(MatrixS& out) const {
+    if (shape_.output_activation == OutputActivation::kSoftmax) {
       if (output_allowed_.empty()) {
         SoftmaxForward(out, out);
       } else {

@@ -1,0 +1,250 @@
+// The bf16 matrix kernel: op(A) and op(B) rounded to bfloat16 as they are
+// packed, products summed in fp32 by AVX512-BF16's vdpbf16ps, which takes two
+// depth steps per instruction where an fp32 FMA takes one.
+//
+// Its layout follows the fp32 blocked kernel (matmul.cc): 32 x 12 tiles of C
+// in 24 zmm registers, op(A) packed into 32-row panels, op(B) into 12-column
+// panels. What differs is that a panel's unit is a pair of depth steps: a
+// 32-bit word holding the bf16 of step 2q in its low half and of step 2q + 1
+// in its high half, which is what vdpbf16ps multiplies lane by lane. B is
+// always packed (the fp32 kernel reads it in place), since it must be
+// converted; all of a depth block's columns are packed once, before the row
+// blocks walk over them.
+
+#include <algorithm>
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+#include "imbue/nn/matmul.h"
+
+#if defined(__AVX512BF16__)
+#include <immintrin.h>
+
+#include "simd_blocks.h"
+#endif
+
+namespace imbue::nn {
+
+#if defined(__AVX512BF16__)
+namespace {
+
+using Index = Eigen::Index;
+using simd::RowMask;
+using simd::Transpose16x16;
+
+constexpr Index kTileRows = 32;
+constexpr Index kTileCols = 12;
+// In depth steps: 256 pairs. A packed 128-row block of A is then 128 KB, as
+// the fp32 kernel's 128 x 256 floats, and a 12-column panel of B 12 KB.
+constexpr Index kDepthBlock = 512;
+constexpr Index kRowBlock = 128;
+
+Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
+Index Pairs(Index depth) { return (depth + 1) / 2; }
+
+// 16 lanes of two depth steps as 16 words: bf16(even) low, bf16(odd) high.
+// The conversion rounds to nearest even (vcvtneps2bf16).
+inline __m512i PairWords(__m512 even, __m512 odd) {
+  const __m512i low = _mm512_cvtepu16_epi32(reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(even)));
+  const __m512i high = _mm512_cvtepu16_epi32(reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(odd)));
+  return _mm512_or_si512(low, _mm512_slli_epi32(high, 16));
+}
+
+// Up to 32 contiguous depth steps (masked past `steps`, zero there) as 16
+// words in depth order: word w holds steps 2w and 2w + 1.
+inline __m512 ContiguousPairs(const float* source, Index steps) {
+  const __m512 first = _mm512_maskz_loadu_ps(RowMask(steps), source);
+  const __m512 second = _mm512_maskz_loadu_ps(RowMask(steps - 16), source + 16);
+  // vcvtne2ps2bf16 puts its second operand's 16 values first.
+  return reinterpret_cast<__m512>(_mm512_cvtne2ps_pbh(second, first));
+}
+
+// Writes `count` (<= 16) stored vectors of `depth` contiguous floats
+// (source(v) + k) as pair rows: target[q * stride + v] holds steps 2q and
+// 2q + 1 of vector v, for v < width (zero for count <= v < width).
+template <class Source>
+void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target, Index stride, Index width) {
+  const __mmask16 width_mask = RowMask(width);
+  for (Index k0 = 0; k0 < depth; k0 += 32) {
+    const Index steps = std::min<Index>(32, depth - k0);
+    __m512 block[16];
+    for (Index v = 0; v < 16; ++v) block[v] = v < count ? ContiguousPairs(source(v) + k0, steps) : _mm512_setzero_ps();
+    Transpose16x16(block);
+    for (Index w = 0; w < Pairs(steps); ++w) {
+      _mm512_mask_storeu_ps(reinterpret_cast<float*>(target + (k0 / 2 + w) * stride), width_mask, block[w]);
+    }
+  }
+}
+
+// Rows [row0, row0 + rows) x depth [k0, k0 + depth) of op(A) as 32-row
+// panels of pair words: panel p holds Pairs(depth) x 32 words, zero past the
+// last row and, for an odd depth, in the last pair's high halves.
+void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out) {
+  const Index pairs = Pairs(depth);
+  for (Index p = 0; p < rows; p += kTileRows) {
+    const Index valid = std::min(kTileRows, rows - p);
+    uint32_t* panel = out + p * pairs;
+    for (Index half = 0; half < kTileRows; half += 16) {
+      if (!a.transposed) {
+        // A depth step is a contiguous run of a column: pair two columns.
+        const __mmask16 mask = RowMask(valid - half);
+        const float* column = a.data + (row0 + p + half) + k0 * a.outer_stride;
+        for (Index q = 0; q < pairs; ++q) {
+          const __m512 even = _mm512_maskz_loadu_ps(mask, column + 2 * q * a.outer_stride);
+          const __m512 odd = 2 * q + 1 < depth ? _mm512_maskz_loadu_ps(mask, column + (2 * q + 1) * a.outer_stride)
+                                               : _mm512_setzero_ps();
+          _mm512_storeu_si512(panel + q * kTileRows + half, PairWords(even, odd));
+        }
+      } else {
+        // Row r of op(A) is column r of the stored matrix: contiguous in depth.
+        const auto row = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
+        PairTransposeInto(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
+      }
+    }
+  }
+}
+
+// Depth [k0, k0 + depth) x every column of op(B) as 12-column panels of pair
+// words: panel p holds Pairs(depth) x 12 words, zero past the last column.
+void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index cols, uint32_t* out) {
+  const Index pairs = Pairs(depth);
+  for (Index p = 0; p < cols; p += kTileCols) {
+    const Index valid = std::min(kTileCols, cols - p);
+    uint32_t* panel = out + p * pairs;
+    if (b.transposed) {
+      // Column j of op(B) is row j of the stored matrix: a depth step's columns are contiguous.
+      const __mmask16 mask = RowMask(valid);
+      const float* step = b.data + p + k0 * b.outer_stride;
+      for (Index q = 0; q < pairs; ++q) {
+        const __m512 even = _mm512_maskz_loadu_ps(mask, step + 2 * q * b.outer_stride);
+        const __m512 odd = 2 * q + 1 < depth ? _mm512_maskz_loadu_ps(mask, step + (2 * q + 1) * b.outer_stride)
+                                             : _mm512_setzero_ps();
+        _mm512_mask_storeu_epi32(panel + q * kTileCols, RowMask(kTileCols), PairWords(even, odd));
+      }
+    } else {
+      const auto column = [&](Index v) { return b.data + k0 + (p + v) * b.outer_stride; };
+      PairTransposeInto(column, valid, depth, panel, kTileCols, kTileCols);
+    }
+  }
+}
+
+// C[rows, cols] (+)= packed A panel [32, pairs] x packed B panel [pairs, 12]:
+// per pair, two loads of A, twelve broadcasts of B, 24 vdpbf16ps. kLowerHalf
+// off computes only the first 16 rows, as in the fp32 kernel.
+template <bool kAccumulate, bool kLowerHalf>
+void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restrict rhs, float* c, Index ldc,
+          Index rows, Index cols, const Epilogue* epilogue) {
+  __m512 upper[kTileCols];
+  __m512 lower[kTileCols];
+  for (Index j = 0; j < kTileCols; ++j) {
+    upper[j] = _mm512_setzero_ps();
+    lower[j] = _mm512_setzero_ps();
+  }
+  for (Index q = 0; q < pairs; ++q) {
+    const __m512bh a_upper = reinterpret_cast<__m512bh>(_mm512_loadu_si512(lhs + q * kTileRows));
+    const __m512bh a_lower = reinterpret_cast<__m512bh>(
+        kLowerHalf ? _mm512_loadu_si512(lhs + q * kTileRows + 16) : _mm512_setzero_si512());
+#pragma GCC unroll 12
+    for (Index j = 0; j < kTileCols; ++j) {
+      const __m512bh b = reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(rhs[q * kTileCols + j])));
+      upper[j] = _mm512_dpbf16_ps(upper[j], a_upper, b);
+      if constexpr (kLowerHalf) lower[j] = _mm512_dpbf16_ps(lower[j], a_lower, b);
+    }
+  }
+  const __mmask16 upper_mask = RowMask(rows);
+  const __mmask16 lower_mask = RowMask(rows - 16);
+  for (Index j = 0; j < cols; ++j) {
+    float* column = c + j * ldc;
+    if constexpr (kAccumulate) upper[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(upper_mask, column), upper[j]);
+    if (epilogue != nullptr) upper[j] = simd::FinishEntries(*epilogue, upper[j], upper_mask, 0, j);
+    _mm512_mask_storeu_ps(column, upper_mask, upper[j]);
+    if constexpr (kLowerHalf) {
+      if constexpr (kAccumulate) lower[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(lower_mask, column + 16), lower[j]);
+      if (epilogue != nullptr) lower[j] = simd::FinishEntries(*epilogue, lower[j], lower_mask, 16, j);
+      _mm512_mask_storeu_ps(column + 16, lower_mask, lower[j]);
+    }
+  }
+}
+
+using TileFn = void (*)(Index, const uint32_t*, const uint32_t*, float*, Index, Index, Index, const Epilogue*);
+
+TileFn TileFor(bool accumulate, Index rows) {
+  if (rows > 16) return accumulate ? &Tile<true, true> : &Tile<false, true>;
+  return accumulate ? &Tile<true, false> : &Tile<false, false>;
+}
+
+// Per thread, 64-byte aligned, grown to the largest shape seen and reused.
+struct PackBuffers {
+  std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> lhs;
+  std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> rhs;
+};
+
+PackBuffers& ThreadPackBuffers() {
+  thread_local PackBuffers buffers;
+  return buffers;
+}
+
+}  // namespace
+
+bool Bf16MatmulAvailable() { return true; }
+
+void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
+                const Epilogue& epilogue) {
+  const Index m = a.op_rows();
+  const Index n = b.op_cols();
+  const Index depth = a.op_cols();
+  if (b.op_rows() != depth || ldc < m) throw std::invalid_argument("Bf16Matmul: operand shapes do not match");
+  if (m == 0 || n == 0) return;
+  if (depth == 0) {
+    if (!accumulate) {
+      for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
+    }
+    if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, n);
+    return;
+  }
+  PackBuffers& buffers = ThreadPackBuffers();
+  const Index block_pairs = Pairs(std::min(kDepthBlock, depth));
+  const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * block_pairs;
+  const Index rhs_size = RoundUp(n, kTileCols) * block_pairs;
+  if (static_cast<Index>(buffers.lhs.size()) < lhs_size) buffers.lhs.resize(lhs_size);
+  if (static_cast<Index>(buffers.rhs.size()) < rhs_size) buffers.rhs.resize(rhs_size);
+  uint32_t* packed_lhs = buffers.lhs.data();
+  uint32_t* packed_rhs = buffers.rhs.data();
+
+  // Every element of C sums its depth blocks in order, each from zero: the
+  // same order on any thread, so results repeat bit for bit.
+  for (Index k0 = 0; k0 < depth; k0 += kDepthBlock) {
+    const Index steps = std::min(kDepthBlock, depth - k0);
+    const Index pairs = Pairs(steps);
+    PackRhs(b, k0, steps, n, packed_rhs);
+    const bool add = accumulate || k0 > 0;
+    const bool finish = !epilogue.empty() && k0 + kDepthBlock >= depth;
+    for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
+      const Index rows = std::min(kRowBlock, m - row0);
+      PackLhs(a, row0, rows, k0, steps, packed_lhs);
+      for (Index jp = 0; jp < n; jp += kTileCols) {
+        const Index tile_cols = std::min(kTileCols, n - jp);
+        for (Index ip = 0; ip < rows; ip += kTileRows) {
+          const Index tile_rows = std::min(kTileRows, rows - ip);
+          const Epilogue tile_epilogue = simd::TileEpilogue(epilogue, row0 + ip, jp);
+          TileFor(add, tile_rows)(pairs, packed_lhs + ip * pairs, packed_rhs + jp * pairs, c + (row0 + ip) + jp * ldc,
+                                  ldc, tile_rows, tile_cols, finish ? &tile_epilogue : nullptr);
+        }
+      }
+    }
+  }
+}
+
+#else
+
+bool Bf16MatmulAvailable() { return false; }
+
+void Bf16Matmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
+  throw std::invalid_argument(
+      "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+#endif
+
+}  // namespace imbue::nn

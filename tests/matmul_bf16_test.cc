@@ -1,0 +1,241 @@
+// The bf16 matrix kernel of nn/matmul.h against a double-precision reference
+// with bf16's error bound, at every edge of its tiling (rows around 16 and 32,
+// columns around 12, depths odd and even around its 512-step blocks), in all
+// four transpose forms, assigning and accumulating, inside larger storage; the
+// bound's sharpness (the kernel does round to bf16); and nn::Multiply's
+// dispatch by product role.
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <thread>
+#include <tuple>
+
+#include <gtest/gtest.h>
+
+#include "imbue/core/rng.h"
+#include "imbue/nn/matmul.h"
+
+namespace imbue::nn {
+namespace {
+
+using Eigen::Index;
+using Eigen::MatrixXd;
+using Eigen::MatrixXf;
+
+class KernelGuard {
+ public:
+  KernelGuard() : kernel_(CurrentMatmulKernel()), roles_(CurrentBf16Roles()) {}
+  ~KernelGuard() {
+    SetMatmulKernel(kernel_);
+    SetBf16Roles(roles_);
+  }
+
+ private:
+  MatmulKernel kernel_;
+  ProductRoles roles_;
+};
+
+MatrixXf RandomMatrix(Index rows, Index cols, uint64_t seed) {
+  Rng rng(seed);
+  MatrixXf m(rows, cols);
+  for (Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
+  return m;
+}
+
+MatrixXd Op(const MatrixXf& m, bool transposed) {
+  return transposed ? MatrixXd(m.cast<double>().transpose()) : MatrixXd(m.cast<double>());
+}
+
+MatmulOperand OperandOf(const MatrixXf& storage, Index rows, Index cols, bool transposed) {
+  return {storage.data(), rows, cols, storage.rows(), transposed};
+}
+
+// bf16 keeps 8 significant bits: rounding to nearest moves a value by at most
+// u = 2^-8 of itself, so a product of two rounded operands is within
+// (2u + u^2) |a b| of the exact one. vdpbf16ps then sums the (exactly
+// representable) products in fp32, within gamma(k + 2) of fp32's unit
+// roundoff as any fp32 summation (Higham, section 3.1).
+constexpr double kBf16UnitRoundoff = 1.0 / 256;
+
+double Fp32Gamma(Index terms) {
+  const double u = std::numeric_limits<float>::epsilon() / 2;
+  return (terms + 2) * u / (1 - (terms + 2) * u);
+}
+
+double Bf16Bound(Index depth) {
+  const double rounding = 2 * kBf16UnitRoundoff + kBf16UnitRoundoff * kBf16UnitRoundoff;
+  return rounding + Fp32Gamma(depth) * (1 + rounding);
+}
+
+struct ErrorReport {
+  int failures = 0;
+  double largest_relative = 0;  // max |error| / magnitude, over entries with magnitude > 0
+};
+
+// Checks c against op(a) op(b) (+ c0) entry by entry with the bound above.
+ErrorReport CheckProduct(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb, const MatrixXf& c0, bool accumulate,
+                         const float* c, Index ldc, const std::string& what) {
+  const MatrixXd lhs = Op(a, ta), rhs = Op(b, tb);
+  const MatrixXd products = lhs.cwiseAbs() * rhs.cwiseAbs();
+  MatrixXd exact = lhs * rhs;
+  if (accumulate) exact += c0.cast<double>();
+  const double bound = Bf16Bound(lhs.cols());
+  ErrorReport report;
+  for (Index j = 0; j < exact.cols(); ++j) {
+    for (Index i = 0; i < exact.rows(); ++i) {
+      const double error = std::abs(c[i + j * ldc] - exact(i, j));
+      // The add into an accumulated C rounds once more in fp32.
+      const double allowed = bound * products(i, j) +
+                             (accumulate ? Fp32Gamma(1) * (products(i, j) + std::abs(c0(i, j))) : 0.0) + 1e-30;
+      if (products(i, j) > 0) report.largest_relative = std::max(report.largest_relative, error / products(i, j));
+      if (error > allowed && ++report.failures <= 3) {
+        ADD_FAILURE() << what << ": C(" << i << ", " << j << ") = " << c[i + j * ldc] << ", exact " << exact(i, j)
+                      << ", bound " << allowed;
+      }
+    }
+  }
+  EXPECT_EQ(report.failures, 0) << what;
+  return report;
+}
+
+TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  const Index row_counts[] = {1, 15, 16, 17, 33, 129, 200};
+  const Index col_counts[] = {1, 11, 12, 13, 256};
+  const Index depths[] = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1100};
+  uint64_t seed = 1;
+  double largest_relative = 0;
+  for (Index m : row_counts) {
+    for (Index n : col_counts) {
+      for (Index k : depths) {
+        for (int form = 0; form < 4; ++form) {
+          const bool ta = form & 1, tb = form & 2;
+          const bool accumulate = (m + n + k + form) % 2 == 0;
+          // Inside larger matrices, so that a kernel assuming packed storage reads the wrong entries.
+          const MatrixXf a_store = RandomMatrix((ta ? k : m) + 3, ta ? m : k, ++seed);
+          const MatrixXf b_store = RandomMatrix((tb ? n : k) + 5, tb ? k : n, ++seed);
+          const MatrixXf a = a_store.topRows(ta ? k : m), b = b_store.topRows(tb ? n : k);
+          const Index ldc = m + 7;
+          MatrixXf c_store = RandomMatrix(ldc, n + 1, ++seed);
+          const MatrixXf before = c_store;
+          const MatrixXf c0 = c_store.topLeftCorner(m, n);
+          Bf16Matmul(OperandOf(a_store, a.rows(), a.cols(), ta), OperandOf(b_store, b.rows(), b.cols(), tb),
+                     c_store.data(), ldc, accumulate);
+          const std::string what = ::testing::PrintToString(std::make_tuple(m, n, k, ta, tb, accumulate));
+          const ErrorReport report = CheckProduct(a, ta, b, tb, c0, accumulate, c_store.data(), ldc, what);
+          largest_relative = std::max(largest_relative, report.largest_relative);
+          EXPECT_EQ(c_store.bottomRows(ldc - m), before.bottomRows(ldc - m)) << what;
+          EXPECT_EQ(c_store.col(n), before.col(n)) << what;
+        }
+      }
+    }
+  }
+  // The bound is sharp to within a small factor, and far above fp32's: the
+  // kernel really rounds its operands to bf16 (an fp32 kernel would pass the
+  // check above too, and fail this one).
+  EXPECT_GT(largest_relative, 0.25 * kBf16UnitRoundoff);
+}
+
+TEST(Bf16Matmul, RoundsEachOperandToNearestBf16) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  // 1 + 2^-8 lies halfway between the bf16 values 1 and 1 + 2^-7: to even, 1.
+  // 1 + 3 * 2^-8 lies halfway between 1 + 2^-7 and 1 + 2^-6: to even, 1 + 2^-6.
+  // With B all ones and depth 1, C shows A's rounding directly.
+  MatrixXf a(16, 1), b = MatrixXf::Ones(1, 4);
+  for (Index i = 0; i < 16; ++i) a(i, 0) = i % 2 == 0 ? 1.0f + 1.0f / 256 : 1.0f + 3.0f / 256;
+  MatrixXf c(16, 4);
+  Bf16Matmul(OperandOf(a, 16, 1, false), OperandOf(b, 1, 4, false), c.data(), 16, false);
+  for (Index i = 0; i < 16; ++i) {
+    EXPECT_EQ(c(i, 0), i % 2 == 0 ? 1.0f : 1.0f + 1.0f / 64) << "row " << i;
+  }
+}
+
+TEST(Bf16Matmul, ZeroDepthAndMismatchedShapes) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  const MatrixXf a(20, 0), b(0, 13);
+  MatrixXf c = RandomMatrix(20, 13, 4);
+  const MatrixXf before = c;
+  Bf16Matmul(OperandOf(a, 20, 0, false), OperandOf(b, 0, 13, false), c.data(), 20, /*accumulate=*/true);
+  EXPECT_EQ(c, before);
+  Bf16Matmul(OperandOf(a, 20, 0, false), OperandOf(b, 0, 13, false), c.data(), 20, /*accumulate=*/false);
+  EXPECT_TRUE(c.isZero(0));
+  const MatrixXf x = RandomMatrix(32, 20, 1), y = RandomMatrix(21, 12, 2);
+  MatrixXf z(32, 12);
+  EXPECT_THROW(Bf16Matmul(OperandOf(x, 32, 20, false), OperandOf(y, 21, 12, false), z.data(), 32, false),
+               std::invalid_argument);
+}
+
+TEST(Bf16Matmul, RepeatsBitForBitOnAnyThread) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  const MatrixXf a = RandomMatrix(700, 700, 5), b = RandomMatrix(256, 700, 6);
+  MatrixXf first(700, 256), again(700, 256), elsewhere(700, 256);
+  const auto run = [&](MatrixXf& out) {
+    Bf16Matmul(OperandOf(a, 700, 700, true), OperandOf(b, 256, 700, true), out.data(), 700, false);
+  };
+  run(first);
+  run(again);
+  std::thread other([&] { run(elsewhere); });
+  other.join();
+  EXPECT_EQ(std::memcmp(first.data(), again.data(), first.size() * sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(first.data(), elsewhere.data(), first.size() * sizeof(float)), 0);
+}
+
+// Under kBf16, Multiply computes the roles the thread's settings name on the
+// bf16 kernel and every other product (other roles, one plain column) on the
+// blocked fp32 kernel, bit for bit as calling each directly.
+TEST(Multiply, Bf16KernelTakesOnlyTheNamedRoles) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  KernelGuard guard;
+  SetMatmulKernel(MatmulKernel::kBf16);
+  const MatrixXf a = RandomMatrix(200, 300, 7), b = RandomMatrix(300, 64, 8);
+  MatrixXf bf16(200, 64), fp32(200, 64);
+  Bf16Matmul(OperandOf(a, 200, 300, false), OperandOf(b, 300, 64, false), bf16.data(), 200, false);
+  BlockedMatmul(OperandOf(a, 200, 300, false), OperandOf(b, 300, 64, false), fp32.data(), 200, false);
+  ASSERT_NE(std::memcmp(bf16.data(), fp32.data(), bf16.size() * sizeof(float)), 0);
+  const auto same = [](const MatrixXf& x, const MatrixXf& y) {
+    return x.size() == y.size() && std::memcmp(x.data(), y.data(), x.size() * sizeof(float)) == 0;
+  };
+  for (ProductRoles roles : {ProductRoles(1), ProductRoles(2), ProductRoles(4), ProductRoles(3), kAllProductRoles}) {
+    SetBf16Roles(roles);
+    for (ProductRole role : {ProductRole::kForward, ProductRole::kInputGradient, ProductRole::kWeightGradient}) {
+      MatrixXf c;
+      Multiply(a, Op::kPlain, b, Op::kPlain, c, false, role);
+      EXPECT_TRUE(same(c, Includes(roles, role) ? bf16 : fp32))
+          << "roles " << roles << ", " << ProductRoleName(role);
+    }
+  }
+  // A rollout's single column stays on the fp32 matrix-vector path.
+  SetBf16Roles(kAllProductRoles);
+  const MatrixXf x = b.col(0);
+  MatrixXf column, expected(200, 1);
+  Multiply(a, Op::kPlain, x, Op::kPlain, column, false);
+  BlockedMatmul(OperandOf(a, 200, 300, false), OperandOf(x, 300, 1, false), expected.data(), 200, false);
+  EXPECT_TRUE(same(column, expected));
+}
+
+TEST(SetMatmulKernel, RefusesTheBf16KernelWhereTheBuildLacksIt) {
+  KernelGuard guard;
+  if (Bf16MatmulAvailable()) {
+    SetMatmulKernel(MatmulKernel::kBf16);
+    EXPECT_EQ(CurrentMatmulKernel(), MatmulKernel::kBf16);
+  } else {
+    const MatmulKernel before = CurrentMatmulKernel();
+    EXPECT_THROW(SetMatmulKernel(MatmulKernel::kBf16), std::invalid_argument);
+    EXPECT_EQ(CurrentMatmulKernel(), before);
+  }
+}
+
+TEST(ProductRole, NamesReadBack) {
+  for (ProductRole role : {ProductRole::kForward, ProductRole::kInputGradient, ProductRole::kWeightGradient}) {
+    ProductRole parsed = ProductRole::kForward;
+    ASSERT_TRUE(ParseProductRole(ProductRoleName(role), &parsed));
+    EXPECT_EQ(parsed, role);
+  }
+  ProductRole unused;
+  EXPECT_FALSE(ParseProductRole("backward", &unused));
+}
+
+}  // namespace
+}  // namespace imbue::nn
