@@ -9,7 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
 scripts/install-deps.sh
-CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_FUZZ=ON \
+CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DIMBUE_FUZZ=ON \
   -DIMBUE_OPENMP=OFF -DIMBUE_BUILD_TESTS=OFF > /dev/null
 cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer returns_csv_fuzzer
 

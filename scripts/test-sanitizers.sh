@@ -7,7 +7,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
-cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_SANITIZE=ON -DIMBUE_NATIVE=ON > /dev/null
+# -O1 -g1: line tables are all a sanitizer report needs, and the build takes
+# a third of -O2 -g's time (47 s against 16 s for src/train/run.cc).
+cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DIMBUE_SANITIZE=ON -DIMBUE_NATIVE=ON > /dev/null
 cmake --build build-asan -j "$(nproc)"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1

@@ -10,7 +10,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
-cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DIMBUE_OPENMP=OFF -DIMBUE_NATIVE=ON \
+# -O1 -g1, as the AddressSanitizer build (scripts/test-sanitizers.sh): a third of the build time.
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DIMBUE_OPENMP=OFF -DIMBUE_NATIVE=ON \
   -DCMAKE_CXX_FLAGS="-fsanitize=thread" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" > /dev/null
 cmake --build build-tsan -j "$(nproc)" --target imbue_tests imbue_env_seam_tests
 export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
