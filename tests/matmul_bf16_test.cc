@@ -102,9 +102,10 @@ ErrorReport CheckProduct(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb,
 
 TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
   if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
-  const Index row_counts[] = {1, 15, 16, 17, 33, 129, 200};
-  const Index col_counts[] = {1, 11, 12, 13, 256};
-  const Index depths[] = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1100};
+  // Sizes kept small where they do not cross an edge: the suite runs under the sanitizers too.
+  const Index row_counts[] = {1, 15, 16, 17, 33, 129};
+  const Index col_counts[] = {1, 11, 12, 13, 40};
+  const Index depths[] = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1030};
   uint64_t seed = 1;
   double largest_relative = 0;
   for (Index m : row_counts) {
