@@ -64,6 +64,7 @@ add_library(imbue
   src/train/flops.cc
   src/train/memory.cc
   src/train/bench.cc
+  src/train/stopping.cc
   src/sweep/sweep.cc
   src/sweep/report.cc
   src/io/coding.cc

@@ -101,3 +101,8 @@ imbue_test_program(imbue_portfolio_tests "PortfolioLearning.*" portfolio_test.cc
 add_test(NAME sweep_end_to_end
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sweep/sweep_test.sh $<TARGET_FILE:imbue_cli> ${PROJECT_SOURCE_DIR})
 set_tests_properties(sweep_end_to_end PROPERTIES LABELS "long;sweep" TIMEOUT 600)
+
+# The stopping rule (train.stop_when): its keys, its check, a stopped run as the
+# unstopped run's prefix, its summary, checkpoint and resume.
+# Long: a small grid trained until it stops characterized, then evaluated.
+imbue_test_program(imbue_stop_tests "StopLearning.*" stop_test.cc)

@@ -595,6 +595,60 @@ TEST(Cli, BenchReportsEveryPhase) {
   }
 }
 
+// --time-to-characterized: a row per seed and a verdict per config. A budget
+// too short to learn anything characterizes no seed; a rule that every check
+// passes stops every seed at its first chance (patience 1, the first check).
+TEST(Cli, BenchTimeToCharacterizedReportsEverySeedAndHowManyWereCharacterized) {
+  TempDir dir;
+  WriteAll(dir / "good.toml", kGoodConfig);
+  const CliResult none = RunCli({"bench", dir / "good.toml", "--time-to-characterized", "--seeds", "3", "--set",
+                                 "train.iterations=3"},
+                                dir);
+  ASSERT_EQ(none.exit_code, 0) << none.err;
+  // The rows: preset, seed, characterized, iterations, seconds, checks' share.
+  auto rows = [](const std::string& out) {
+    std::vector<std::vector<std::string>> found;
+    std::istringstream lines(out);
+    std::string line;
+    while (std::getline(lines, line)) {
+      std::istringstream words(line);
+      std::vector<std::string> row;
+      for (std::string word; words >> word;) row.push_back(word);
+      if (row.size() == 6 && row[0] == "cli-test") found.push_back(row);
+    }
+    return found;
+  };
+  EXPECT_NE(none.out.find("cli-test: 0/3 characterized within 3 iterations"), std::string::npos) << none.out;
+  const auto none_rows = rows(none.out);
+  ASSERT_EQ(none_rows.size(), 3u) << none.out;
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(none_rows[k][1], std::to_string(4 + k));  // kGoodConfig's seed 4, then 5 and 6.
+    EXPECT_EQ(none_rows[k][2], "no");
+    EXPECT_EQ(none_rows[k][3], "3");  // The whole budget.
+  }
+  EXPECT_NE(none.out.find("3 not characterized ran the whole budget"), std::string::npos) << none.out;
+  EXPECT_EQ(none.out.find("time to characterized"), std::string::npos) << none.out;  // Nothing to take it of.
+
+  const CliResult all = RunCli({"bench", dir / "good.toml", "--time-to-characterized", "--seeds", "2", "--set",
+                                "train.iterations=6", "--set", "train.stop_interval=2", "--set",
+                                "train.stop_patience=1", "--set", "train.stop_min_success=0", "--set",
+                                "train.stop_min_optimal=0", "--set", "train.stop_max_forbidden=100000"},
+                               dir);
+  ASSERT_EQ(all.exit_code, 0) << all.err;
+  EXPECT_NE(all.out.find("cli-test: 2/2 characterized within 6 iterations"), std::string::npos) << all.out;
+  EXPECT_NE(all.out.find("median 2 iterations (range 2-2)"), std::string::npos) << all.out;
+  const auto all_rows = rows(all.out);
+  ASSERT_EQ(all_rows.size(), 2u) << all.out;
+  for (const auto& row : all_rows) {
+    EXPECT_EQ(row[2], "yes");
+    EXPECT_EQ(row[3], "2");
+  }
+  // The existing report is not what this prints.
+  EXPECT_EQ(all.out.find("GFLOP/s"), std::string::npos) << all.out;
+  // --seeds means nothing without it.
+  EXPECT_EQ(RunCli({"bench", dir / "good.toml", "--seeds", "2"}, dir).exit_code, 2);
+}
+
 // Every integer option is parsed strictly: no wrap-around of -1 to 2^64-1, no
 // clamping of 2^64, no "1e3" read as 1000, no "12abc" read as 12. Each exits 2
 // naming the option, before anything runs.

@@ -651,7 +651,9 @@ TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
       ++rejections;
     }
   }
-  EXPECT_EQ(keys, 42);  // Every key of a two-agent config (env.kind the 42nd); update when one is added.
+  // Every key of a two-agent config (env.kind the 42nd, train.stop_when the 43rd; its settings are printed
+  // only with the rule on, and tests/stop_test.cc checks them); update when one is added.
+  EXPECT_EQ(keys, 43);
   std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 

@@ -4,9 +4,11 @@
 //   in beside this test: a layout change without a version bump fails here.
 //   (Regenerate with IMBUE_UPDATE_GOLDEN=1 only together with a new
 //   kCheckpointVersion and a reader for the old one.)
-// - Format-2 run directories (written by the previous binary, checked in
-//   under tests/data/format2) load, map byte for byte into format 3, and
-//   resume to the end.
+// - The format-3 golden file still loads, as a run the stopping rule never
+//   checked.
+// - Format-2 run directories (written by an earlier binary, checked in
+//   under tests/data/format2) load, map byte for byte into today's format,
+//   and resume to the end.
 
 #include <cstdlib>
 #include <filesystem>
@@ -18,6 +20,7 @@
 #include "imbue/train/run.h"
 #include "imbue/train/trainer.h"
 #include "test_util.h"
+#include "train_state_util.h"
 
 namespace imbue {
 namespace {
@@ -28,6 +31,10 @@ using testing::TempDir;
 using testing::WriteAll;
 
 const std::string kData = std::string(IMBUE_SOURCE_DIR) + "/tests/data";
+
+// What format 4 appends to RLOG for a run the stopping rule never checked:
+// three i64 counters, an f64, and an empty string (its u64 length).
+constexpr size_t kFormat4RecordBytes = 3 * 8 + 8 + 8;
 
 // Every field set to a value that is not its default, so that each one shows in the bytes.
 Checkpoint SyntheticCheckpoint() {
@@ -67,15 +74,20 @@ Checkpoint SyntheticCheckpoint() {
   c.log.update_seconds = 0.25;
   c.log.wall_seconds = 1.0;
   c.log.sessions = 2;
+  c.log.checks = 5;
+  c.log.passing_checks = 2;
+  c.log.stopped_at = 7;
+  c.log.check_seconds = 0.125;
+  c.log.last_check = "{\"passed\":true}";
   return c;
 }
 
 TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
-  const std::string golden_path = kData + "/golden/format3-synthetic.bin";
+  const std::string golden_path = kData + "/golden/format4-synthetic.bin";
   const std::string bytes = SerializeCheckpoint(SyntheticCheckpoint());
   if (std::getenv("IMBUE_UPDATE_GOLDEN") != nullptr) WriteAll(golden_path, bytes);
-  ASSERT_EQ(kCheckpointVersion, 3u) << "a new format version: check in a golden file for it, and keep a test "
-                                       "that version 3 files still load";
+  ASSERT_EQ(kCheckpointVersion, 4u) << "a new format version: check in a golden file for it, and keep a test "
+                                       "that version 4 files still load";
   const std::string golden = ReadAll(golden_path);
   ASSERT_EQ(bytes.size(), golden.size()) << "the checkpoint layout changed without a version bump";
   EXPECT_TRUE(bytes == golden) << "the checkpoint layout changed without a version bump";
@@ -83,7 +95,13 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   Checkpoint parsed;
   ASSERT_TRUE(ParseCheckpoint(golden, &parsed).ok());
   const Checkpoint synthetic = SyntheticCheckpoint();
-  EXPECT_EQ(parsed.format_version, 3u);
+  EXPECT_EQ(parsed.format_version, 4u);
+  // Format 4's addition: the stopping rule's record, at the end of RLOG.
+  EXPECT_EQ(parsed.log.checks, 5);
+  EXPECT_EQ(parsed.log.passing_checks, 2);
+  EXPECT_EQ(parsed.log.stopped_at, 7);
+  EXPECT_EQ(parsed.log.check_seconds, 0.125);
+  EXPECT_EQ(parsed.log.last_check, synthetic.log.last_check);
   EXPECT_EQ(parsed.config_toml, synthetic.config_toml);
   EXPECT_EQ(parsed.trainer.env_kind, "golden-env");
   EXPECT_EQ(parsed.trainer.environments, synthetic.trainer.environments);
@@ -98,9 +116,40 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   EXPECT_EQ(golden.substr(parsed.trainer.environments_offset, 4), synthetic.trainer.environments);
 }
 
+// The format-3 file this test pinned before format 4 (the same synthetic
+// checkpoint, without the stopping rule's record) still reads, as a run the
+// rule never checked.
+TEST(GoldenCheckpoint, Format3StillLoadsWithoutAStopRecord) {
+  const std::string golden = ReadAll(kData + "/golden/format3-synthetic.bin");
+  Checkpoint parsed;
+  parsed.log.checks = 99;  // Reset by the reader, not left over.
+  const Status status = ParseCheckpoint(golden, &parsed);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Checkpoint synthetic = SyntheticCheckpoint();
+  EXPECT_EQ(parsed.format_version, 3u);
+  EXPECT_EQ(parsed.config_toml, synthetic.config_toml);
+  EXPECT_EQ(parsed.trainer.environments, synthetic.trainer.environments);
+  EXPECT_EQ(parsed.trainer.networks[0].parameters, synthetic.trainer.networks[0].parameters);
+  EXPECT_EQ(parsed.log.metrics_csv, synthetic.log.metrics_csv);
+  EXPECT_EQ(parsed.log.sessions, 2);
+  EXPECT_EQ(parsed.log.checks, 0);
+  EXPECT_EQ(parsed.log.passing_checks, 0);
+  EXPECT_EQ(parsed.log.stopped_at, 0);
+  EXPECT_EQ(parsed.log.check_seconds, 0.0);
+  EXPECT_TRUE(parsed.log.last_check.empty());
+  // Written again, it is format 4 with an empty record: the format-3 bytes, then the record.
+  Checkpoint rewritten;
+  ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(parsed), &rewritten).ok());
+  EXPECT_EQ(rewritten.format_version, 4u);
+  const CheckpointSection& old_log = parsed.sections[7];
+  const CheckpointSection& new_log = rewritten.sections[7];
+  EXPECT_EQ(new_log.tag, "RLOG");
+  EXPECT_EQ(new_log.length, old_log.length + kFormat4RecordBytes);
+}
+
 class Format2Run : public ::testing::TestWithParam<const char*> {};
 
-TEST_P(Format2Run, LoadsAndMapsByteForByteIntoFormat3) {
+TEST_P(Format2Run, LoadsAndMapsByteForByteIntoTodaysFormat) {
   const std::string dir = kData + "/format2/" + GetParam();
   Checkpoint old_format;
   ASSERT_TRUE(LoadCheckpoint(dir + "/checkpoint.bin", &old_format).ok());
@@ -118,7 +167,7 @@ TEST_P(Format2Run, LoadsAndMapsByteForByteIntoFormat3) {
   new_format.log = old_format.log;
   Checkpoint reparsed;
   ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(new_format), &reparsed).ok());
-  EXPECT_EQ(reparsed.format_version, 3u);
+  EXPECT_EQ(reparsed.format_version, kCheckpointVersion);
   ASSERT_EQ(reparsed.sections.size(), old_format.sections.size());
   for (size_t s = 0; s < reparsed.sections.size(); ++s) {
     const CheckpointSection& a = old_format.sections[s];
@@ -127,6 +176,11 @@ TEST_P(Format2Run, LoadsAndMapsByteForByteIntoFormat3) {
       // Format 3 adds the kind ("grid": u64 length + 4 bytes) before the grid's own unchanged bytes.
       EXPECT_EQ(b.length, a.length + 12);
       EXPECT_EQ(reparsed.trainer.environments, old_format.trainer.environments);
+    } else if (a.tag == "RLOG") {
+      // Format 4 appends the stopping rule's record (none for these runs) to the unchanged log.
+      EXPECT_EQ(b.length, a.length + kFormat4RecordBytes);
+      EXPECT_TRUE(testing::SameLog(reparsed.log, old_format.log));
+      EXPECT_EQ(reparsed.log.checks, 0);
     } else {
       EXPECT_EQ(a.length, b.length) << a.tag;
       EXPECT_EQ(a.digest, b.digest) << a.tag;

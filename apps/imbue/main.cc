@@ -7,7 +7,7 @@
 //   imbue eval RUN_DIR [--episodes N] [--seed S] [--policy argmax|sample] [--trajectories FILE.jsonl] [--json] [--render]
 //   imbue oracle CONFIG.toml [--set key=value]...
 //   imbue plot RUN_DIR [--out DIR]
-//   imbue bench CONFIG.toml... [--iterations N] [--set key=value]...
+//   imbue bench CONFIG.toml... [--iterations N] [--set key=value]... [--time-to-characterized [--seeds N]]
 //   imbue sweep SWEEP.toml [--out DIR] [--jobs N] [--set key=value]... [--index I] [--list]
 //   imbue report SWEEP_DIR [--out DIR]
 
@@ -177,7 +177,11 @@ int RunResume(const TrainArgs& args) {
     ReportStop(outcome, config.ok() ? config->train.iterations : 0);
     std::fprintf(stderr, "continue it with: imbue train --resume %s\n", args.resume.c_str());
   } else if (outcome.already_complete) {
-    std::fprintf(stderr, "%s: already complete (%lld iterations): nothing to resume\n", args.resume.c_str(),
+    std::fprintf(stderr, "%s: already complete (%s%lld iterations): nothing to resume\n", args.resume.c_str(),
+                 outcome.characterized ? "stopped characterized after " : "", static_cast<long long>(outcome.iteration));
+  } else if (outcome.characterized) {
+    std::fprintf(stderr, "resumed %s from iteration %lld: stopped characterized at iteration %lld\n",
+                 args.resume.c_str(), static_cast<long long>(outcome.resumed_from),
                  static_cast<long long>(outcome.iteration));
   } else {
     std::fprintf(stderr, "resumed %s from iteration %lld and completed it\n", args.resume.c_str(),
@@ -206,7 +210,15 @@ int RunTrain(const TrainArgs& args) {
       imbue::TrainToDirectory(config, run_dir, CliTrainOptions(args.quiet, args.force));
   if (!trained.ok()) return Fail(trained.message());
   const imbue::TrainOutcome& outcome = *trained;
-  if (!outcome.stopped) {
+  if (outcome.characterized) {
+    std::fprintf(stderr, "stopped characterized at iteration %lld of %d (train.stop_when): outputs in %s "
+                 "(config.toml, metrics.csv, checkpoint.bin, summary.json)\n",
+                 static_cast<long long>(outcome.iteration), config.train.iterations, run_dir.c_str());
+  } else if (!outcome.stopped) {
+    if (config.train.stop.when == imbue::StopWhen::kCharacterized) {
+      std::fprintf(stderr, "not characterized within %d iterations (train.stop_when; see summary.json's stop)\n",
+                   config.train.iterations);
+    }
     std::fprintf(stderr, "trained %s: outputs in %s (config.toml, metrics.csv, checkpoint.bin, summary.json)\n",
                  config.name.c_str(), run_dir.c_str());
   } else {
@@ -297,9 +309,37 @@ struct BenchArgs {
   std::vector<std::string> sets;
   int iterations = 60;
   int warmup = 10;
+  bool time_to_characterized = false;
+  int seeds = 5;
 };
 
+// `imbue bench --time-to-characterized`: whole runs with the stopping rule
+// forced on, seed by seed, each reported as it ends.
+int RunTimeToCharacterized(const BenchArgs& args) {
+  std::vector<imbue::RunConfig> configs;
+  for (const std::string& path : args.configs) {
+    std::vector<std::string> sets = args.sets;
+    // Forced on; the config's own thresholds, if it gives any, stay.
+    sets.insert(sets.begin(), "train.stop_when=\"characterized\"");
+    const imbue::StatusOr<imbue::RunConfig> config = LoadWithOverrides(path, sets);
+    if (!config.ok()) return Fail(config.message());
+    configs.push_back(*config);
+  }
+  std::vector<imbue::TimeToCharacterized> results;
+  std::cout << imbue::CharacterizedRunHeader() << std::flush;
+  for (const imbue::RunConfig& config : configs) {
+    const imbue::StatusOr<imbue::TimeToCharacterized> measured = imbue::BenchmarkTimeToCharacterized(
+        config, args.seeds,
+        [&](const imbue::CharacterizedRun& run) { std::cout << imbue::FormatCharacterizedRun(config.name, run) << std::flush; });
+    if (!measured.ok()) return Fail(measured.message());
+    results.push_back(*measured);
+  }
+  std::cout << imbue::FormatTimeToCharacterized(results);
+  return 0;
+}
+
 int RunBench(const BenchArgs& args) {
+  if (args.time_to_characterized) return RunTimeToCharacterized(args);
   std::vector<imbue::RunConfig> configs;
   for (const std::string& path : args.configs) {
     const imbue::StatusOr<imbue::RunConfig> config = LoadWithOverrides(path, args.sets);
@@ -517,6 +557,13 @@ int main(int argc, char** argv) {
   AddIntegerOption(bench, "--warmup", &bench_args.warmup, 0, 1000000, "Untimed iterations first");
   bench->add_option("--set", bench_args.sets, "Override a key in every config, e.g. --set train.threads=2")
       ->take_all();
+  CLI::Option* time_to_characterized = bench->add_flag(
+      "--time-to-characterized", bench_args.time_to_characterized,
+      "Instead: train each config whole with train.stop_when = \"characterized\" for --seeds seeds and report\n"
+      "the seconds and iterations until its agents were characterized (median, range, how many were)");
+  AddIntegerOption(bench, "--seeds", &bench_args.seeds, 1, 1000,
+                   "Seeds per config for --time-to-characterized (the config's seed, +1, ...)")
+      ->needs(time_to_characterized);
 
   imbue::cli::SweepArgs sweep_args;
   CLI::App* sweep = app.add_subcommand(

@@ -138,11 +138,14 @@ py::dict ProgressDict(const IterationMetrics& m, const RunProgress& p) {
                   "episodes_ended"_a = m.episodes_ended, "train_return"_a = m.train_return,
                   "test_return"_a = m.test_return ? py::cast(*m.test_return) : py::none(),
                   "last_test_return"_a = p.last_test_return, "rollout_seconds"_a = m.rollout_seconds,
-                  "update_seconds"_a = m.update_seconds, "session_start_iteration"_a = p.session_start_iteration);
+                  "update_seconds"_a = m.update_seconds, "session_start_iteration"_a = p.session_start_iteration,
+                  "last_check"_a = p.last_check.empty() ? py::none() : py::cast(p.last_check),
+                  "stops_characterized"_a = p.stops_characterized);
 }
 
 py::dict OutcomeDict(const TrainOutcome& outcome) {
-  return py::dict("stopped"_a = outcome.stopped, "iteration"_a = outcome.iteration,
+  return py::dict("stopped"_a = outcome.stopped, "characterized"_a = outcome.characterized,
+                  "iteration"_a = outcome.iteration,
                   "resumed_from"_a = outcome.resumed_from, "already_complete"_a = outcome.already_complete,
                   "checkpoint_path"_a = outcome.checkpoint_path);
 }

@@ -140,7 +140,8 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
   const EnvSpec& spec = env_definition.spec();
   const int n = spec.num_agents;
   const int m = spec.num_actions;
-  std::unique_ptr<MultiAgentEnv> env_owner = env_definition.MakeForEvaluation();
+  std::unique_ptr<MultiAgentEnv> env_owner =
+      options.training_distribution ? env_definition.Make() : env_definition.MakeForEvaluation();
   MultiAgentEnv& env = *env_owner;
   env.Reset(options.seed);
   AnalysisContext context;
@@ -222,10 +223,15 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
     result.all_succeeded_episodes += all_succeeded;
     if (analyzer) analyzer->EndEpisode(env, trajectory);
     if (options.on_episode) options.on_episode(trajectory);
+    if (options.stop_early && episode + 1 < options.episodes && options.stop_early(result, episode + 1)) {
+      result.episodes = episode + 1;
+      for (AgentCharacterization& stats : result.agents) stats.episodes = result.episodes;
+      break;
+    }
   }
   for (int i = 0; i < n; ++i) {
     AgentCharacterization& stats = result.agents[i];
-    stats.mean_return = options.episodes > 0 ? return_sums[i] / options.episodes : 0.0;
+    stats.mean_return = result.episodes > 0 ? return_sums[i] / result.episodes : 0.0;
     stats.mean_policy.assign(m, 0.0);
     for (int j = 0; j < m; ++j) {
       if (visited[i] > 0) stats.mean_policy[j] = policy_sums[i][j] / visited[i];
@@ -239,7 +245,7 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
       stats.environment_text = analyzer->FormatAgentSummary(i);
     }
   }
-  result.mean_return = options.episodes > 0 ? return_sum / options.episodes : 0.0;
+  result.mean_return = result.episodes > 0 ? return_sum / result.episodes : 0.0;
   return result;
 }
 

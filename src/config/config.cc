@@ -140,6 +140,45 @@ void ReadExplore(const toml::table& table, RunConfig& config) {
   reader.RejectUnknownKeys();
 }
 
+// train.stop_when and its settings. The settings mean nothing without the
+// rule: given with stop_when = "never" they are refused, so that no config
+// looks as if it stops when it cannot.
+void ReadStopRule(TableReader& reader, RunConfig& config) {
+  StopRule& stop = config.train.stop;
+  reader.Choice("stop_when", &stop.when, ParseStopWhen, {"never", "characterized"});
+  stop.interval = config.train.test_interval;
+  if (stop.when == StopWhen::kNever) {
+    for (const char* key : {"stop_interval", "stop_episodes", "stop_patience", "stop_max_forbidden",
+                            "stop_min_success", "stop_min_optimal", "stop_max_policy_tv"}) {
+      if (const toml::node* node = reader.Find(key)) {
+        reader.Fail(key, *node, "no value while 'train.stop_when' = \"never\": it sets the stopping rule, which "
+                                "train.stop_when = \"characterized\" turns on");
+      }
+    }
+    return;
+  }
+  reader.Int("stop_interval", &stop.interval, 1, 100000000);
+  reader.Int("stop_episodes", &stop.episodes, 1, 1 << 20);
+  reader.Int("stop_patience", &stop.patience, 1, 1000000);
+  reader.Int("stop_max_forbidden", &stop.max_forbidden, 0, 1 << 30);
+  reader.Real("stop_min_success", &stop.min_success, 0.0, 1.0);
+  reader.Real("stop_min_optimal", &stop.min_optimal, 0.0, 1.0);
+  reader.Real("stop_max_policy_tv", &stop.max_policy_tv, 0.0, 1.0);
+}
+
+// A rule none of whose criteria applies would stop every run at its first check.
+void CheckStopRuleApplies(const RunConfig& config) {
+  const StopRule& stop = config.train.stop;
+  if (stop.when != StopWhen::kCharacterized || stop.max_policy_tv >= 0 || config.env_spec().defines_success) return;
+  for (const AgentSpec& agent : config.agents) {
+    if (std::find(agent.prior.begin(), agent.prior.end(), 0.0) != agent.prior.end()) return;
+  }
+  throw ConfigError(fmt::format("'train.stop_when' = \"characterized\": no criterion of the rule applies: "
+                                "environment \"{}\" defines no success and no agent's prior forbids an action; "
+                                "set 'train.stop_max_policy_tv' (the mean policy's distance to the prior)",
+                                config.env->kind()));
+}
+
 void ReadTrain(const toml::table& table, RunConfig& config) {
   TableReader reader(table, "train");
   TrainConfig& train = config.train;
@@ -153,6 +192,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
   reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "eigen"});
+  ReadStopRule(reader, config);
   reader.RejectUnknownKeys();
 }
 
@@ -225,6 +265,7 @@ RunConfig ReadRunConfig(const toml::table& root) {
                                   "run the agents side by side, not both",
                                   config.algo.batch_threads, config.algo.agent_threads));
   }
+  CheckStopRuleApplies(config);
   if (config.explore.sigma_end > config.explore.sigma_start) {
     throw ConfigError(fmt::format("'explore.sigma_end' = {} exceeds 'explore.sigma_start' = {}: sigma decays",
                                   config.explore.sigma_end, config.explore.sigma_start));
@@ -247,6 +288,20 @@ bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice) {
   for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kEigen}) {
     if (name == MatmulChoiceName(c)) {
       *choice = c;
+      return true;
+    }
+  }
+  return false;
+}
+
+const char* StopWhenName(StopWhen when) {
+  return when == StopWhen::kCharacterized ? "characterized" : "never";
+}
+
+bool ParseStopWhen(const std::string& name, StopWhen* when) {
+  for (StopWhen w : {StopWhen::kNever, StopWhen::kCharacterized}) {
+    if (name == StopWhenName(w)) {
+      *when = w;
       return true;
     }
   }
@@ -457,6 +512,18 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("agent_threads", std::to_string(algo.agent_threads));
   line("batch_threads", std::to_string(algo.batch_threads));
   line("matmul", TomlString(MatmulChoiceName(train.matmul)));
+  // The rule's settings only with the rule: with "never" they are refused.
+  const StopRule& stop = train.stop;
+  line("stop_when", TomlString(StopWhenName(stop.when)));
+  if (stop.when == StopWhen::kCharacterized) {
+    line("stop_interval", std::to_string(stop.interval));
+    line("stop_episodes", std::to_string(stop.episodes));
+    line("stop_patience", std::to_string(stop.patience));
+    line("stop_max_forbidden", std::to_string(stop.max_forbidden));
+    line("stop_min_success", TomlReal(stop.min_success));
+    line("stop_min_optimal", TomlReal(stop.min_optimal));
+    if (stop.max_policy_tv >= 0) line("stop_max_policy_tv", TomlReal(stop.max_policy_tv));
+  }
   return out;
 }
 

@@ -69,7 +69,7 @@ size_t SerializedSizeBound(const Checkpoint& c) {
   const size_t doubles = t.episode_returns.size() + c.log.train_returns.size();
   const size_t fields = 64 * (t.networks.size() + t.optimizers.size()) + 4096;  // Shapes, counts, section frames.
   return floats * sizeof(float) + doubles * sizeof(double) + c.config_toml.size() + t.environments.size() +
-         c.log.metrics_csv.size() + fields;
+         c.log.metrics_csv.size() + c.log.last_check.size() + fields;
 }
 
 std::string SerializeCheckpoint(const Checkpoint& c) {
@@ -139,6 +139,11 @@ std::string SerializeCheckpoint(const Checkpoint& c) {
   w.Put<double>(c.log.update_seconds);
   w.Put<double>(c.log.wall_seconds);
   w.Put<int64_t>(c.log.sessions);
+  w.Put<int64_t>(c.log.checks);
+  w.Put<int64_t>(c.log.passing_checks);
+  w.Put<int64_t>(c.log.stopped_at);
+  w.Put<double>(c.log.check_seconds);
+  w.PutString(c.log.last_check);
   w.EndSection();
 
   w.Put<uint64_t>(CheckpointHash(w.bytes()));
@@ -273,6 +278,18 @@ Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checks
     c->log.update_seconds = r.Get<double>("the update seconds");
     c->log.wall_seconds = r.Get<double>("the wall seconds");
     c->log.sessions = r.Get<int64_t>("the session count");
+    if (version >= 4) {
+      c->log.checks = r.Get<int64_t>("the stopping rule's check count");
+      c->log.passing_checks = r.Get<int64_t>("the stopping rule's passing checks");
+      c->log.stopped_at = r.Get<int64_t>("the iteration the stopping rule ended the run at");
+      c->log.check_seconds = r.Get<double>("the stopping rule's seconds");
+      c->log.last_check = r.GetString("the stopping rule's last check");
+    } else {
+      // No earlier format had the rule: no checks, never stopped by it.
+      c->log.checks = c->log.passing_checks = c->log.stopped_at = 0;
+      c->log.check_seconds = 0;
+      c->log.last_check.clear();
+    }
     IMBUE_RETURN_IF_ERROR(r.Finish());
   }
   return OkStatus();

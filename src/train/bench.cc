@@ -15,6 +15,7 @@
 #include "imbue/nn/matmul.h"
 #include "imbue/io/files.h"
 #include "imbue/train/flops.h"
+#include "imbue/train/run.h"
 #include "imbue/train/trainer.h"
 
 namespace imbue {
@@ -148,6 +149,105 @@ std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& resul
   for (const TrainingBenchmark& r : results) {
     out += fmt::format("{}: its checkpoints add {:.1f}% to the full run\n", r.name, 100.0 * r.checkpoint_overhead);
   }
+  return out;
+}
+
+namespace {
+
+// The middle value, or the mean of the two middle ones.
+double TrueMedian(std::vector<double> values) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
+}
+
+}  // namespace
+
+StatusOr<TimeToCharacterized> BenchmarkTimeToCharacterized(const RunConfig& config, int seeds,
+                                                           const std::function<void(const CharacterizedRun&)>& on_run) {
+  if (config.train.stop.when != StopWhen::kCharacterized) {
+    return Status::Error(fmt::format("{}: the time to a characterized agent needs train.stop_when = \"characterized\"",
+                                     config.name));
+  }
+  std::string scratch = (std::filesystem::temp_directory_path() / "imbue-bench-XXXXXX").string();
+  if (::mkdtemp(scratch.data()) == nullptr) return Status::Error("cannot create a scratch directory for the runs");
+  TimeToCharacterized result;
+  result.name = config.name;
+  result.budget = config.train.iterations;
+  Status failed = OkStatus();
+  for (int s = 0; s < seeds; ++s) {
+    RunConfig run = config;
+    run.seed = config.seed + static_cast<uint64_t>(s);
+    const std::string dir = fmt::format("{}/seed{}", scratch, run.seed);
+    // Whole runs, as `imbue train` makes them: what a user waits for.
+    const auto start = std::chrono::steady_clock::now();
+    const StatusOr<TrainOutcome> trained = TrainToDirectory(run, dir);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!trained.ok()) {
+      failed = trained.status();
+      break;
+    }
+    CharacterizedRun measured;
+    measured.seed = run.seed;
+    measured.characterized = trained->characterized;
+    measured.iterations = trained->iteration;
+    measured.wall_seconds = seconds;
+    Checkpoint checkpoint;
+    if (LoadCheckpoint(dir + "/checkpoint.bin", &checkpoint).ok()) measured.check_seconds = checkpoint.log.check_seconds;
+    result.runs.push_back(measured);
+    if (on_run) on_run(measured);
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+  }
+  std::error_code ec;
+  std::filesystem::remove_all(scratch, ec);
+  if (!failed.ok()) return failed;
+  return result;
+}
+
+std::string CharacterizedRunHeader() {
+  return fmt::format("{:<20} {:>6} {:>14} {:>11} {:>10} {:>9}\n", "preset", "seed", "characterized", "iterations",
+                     "seconds", "checks");
+}
+
+std::string FormatCharacterizedRun(const std::string& name, const CharacterizedRun& run) {
+  return fmt::format("{:<20} {:>6} {:>14} {:>11} {:>9.2f}s {:>8.1f}%\n", name, run.seed, run.characterized ? "yes" : "no",
+                     run.iterations, run.wall_seconds, 100.0 * run.check_seconds / std::max(run.wall_seconds, 1e-12));
+}
+
+std::string FormatTimeToCharacterized(const std::vector<TimeToCharacterized>& results) {
+  std::string out;
+  for (const TimeToCharacterized& r : results) {
+    std::vector<double> seconds, iterations, uncharacterized_seconds;
+    double all_seconds = 0, check_seconds = 0;
+    for (const CharacterizedRun& run : r.runs) {
+      all_seconds += run.wall_seconds;
+      check_seconds += run.check_seconds;
+      if (!run.characterized) {
+        uncharacterized_seconds.push_back(run.wall_seconds);
+        continue;
+      }
+      seconds.push_back(run.wall_seconds);
+      iterations.push_back(static_cast<double>(run.iterations));
+    }
+    out += fmt::format("{}: {}/{} characterized within {} iterations", r.name, seconds.size(), r.runs.size(), r.budget);
+    if (!seconds.empty()) {
+      out += fmt::format("; time to characterized: median {:.2f} s (range {:.2f}-{:.2f} s), median {:.0f} iterations "
+                         "(range {:.0f}-{:.0f})",
+                         TrueMedian(seconds), *std::min_element(seconds.begin(), seconds.end()),
+                         *std::max_element(seconds.begin(), seconds.end()), TrueMedian(iterations),
+                         *std::min_element(iterations.begin(), iterations.end()),
+                         *std::max_element(iterations.begin(), iterations.end()));
+    }
+    if (!uncharacterized_seconds.empty()) {
+      out += fmt::format("; {} not characterized ran the whole budget ({:.2f} s median)",
+                         uncharacterized_seconds.size(), TrueMedian(uncharacterized_seconds));
+    }
+    out += fmt::format("; the checks took {:.1f}% of the run time\n", 100.0 * check_seconds / std::max(all_seconds, 1e-12));
+  }
+  out += "whole runs of each seed (config seed, +1, ...) with train.stop_when = \"characterized\", seconds from the "
+         "start of the run directory to its summary; median and range over the characterized seeds\n";
   return out;
 }
 

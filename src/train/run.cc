@@ -42,6 +42,35 @@ std::string FirstDifference(const std::string& a, const std::string& b) {
   }
 }
 
+// summary.json's account of the stopping rule: whether and where it ended
+// the run, why, and the figures of its last check (the passing one).
+nlohmann::json StopSummary(const RunConfig& config, const RunLog& log) {
+  const StopRule& rule = config.train.stop;
+  const bool characterized = log.stopped_at > 0;
+  nlohmann::json stop = {
+      {"when", StopWhenName(rule.when)},
+      {"characterized", characterized},
+      {"stopped_early", characterized && log.stopped_at < config.train.iterations},
+      {"checks", log.checks},
+      {"check_seconds", log.check_seconds},
+      {"check_fraction", log.check_seconds / std::max(log.wall_seconds, 1e-12)},
+  };
+  if (characterized) {
+    stop["iteration"] = log.stopped_at;
+    stop["wall_seconds"] = log.wall_seconds;
+    stop["reason"] = fmt::format("characterized: {} consecutive passing check(s) (train.stop_patience) of the "
+                                 "deterministic policy on {} fixed training-distribution episodes",
+                                 rule.patience, rule.episodes);
+  } else {
+    stop["reason"] = fmt::format("not characterized within the budget of {} iterations (train.iterations): the "
+                                 "last {} check(s) passed, {} needed",
+                                 config.train.iterations, log.passing_checks, rule.patience);
+  }
+  nlohmann::json last = nlohmann::json::parse(log.last_check, nullptr, /*allow_exceptions=*/false);
+  if (!log.last_check.empty() && !last.is_discarded()) stop[characterized ? "check" : "last_check"] = std::move(last);
+  return stop;
+}
+
 Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer& trainer, const RunLog& log) {
   // The final training return: the mean over the last tenth of the run, which the noise still perturbs.
   const std::vector<double>& returns = log.train_returns;
@@ -54,24 +83,28 @@ Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer&
       ++tail_count;
     }
   }
-  const nlohmann::json summary = {
+  // The iterations run: the budget, or fewer where the stopping rule ended the run.
+  const int64_t iterations = trainer.iteration();
+  nlohmann::json summary = {
       {"name", config.name},
       {"seed", config.seed},
       {"env", config.env->kind()},
       {"agents", config.num_agents()},
       {"action_names", config.env_spec().action_names},
-      {"iterations", config.train.iterations},
+      {"iterations", iterations},
+      {"iteration_budget", config.train.iterations},
       {"env_steps", trainer.env_steps()},
       {"episodes", trainer.episodes()},
       {"sessions", log.sessions},
       {"wall_seconds", log.wall_seconds},
       {"rollout_seconds", log.rollout_seconds},
       {"update_seconds", log.update_seconds},
-      {"seconds_per_iteration", log.wall_seconds / config.train.iterations},
+      {"seconds_per_iteration", log.wall_seconds / static_cast<double>(std::max<int64_t>(iterations, 1))},
       {"final_train_return", tail_count > 0 ? tail_sum / tail_count : 0.0},
       {"final_test_return", std::isnan(log.last_test_return) ? 0.0 : log.last_test_return},
       {"files", {"config.toml", "metrics.csv", "checkpoint.bin", "summary.json"}},
   };
+  if (config.train.stop.when == StopWhen::kCharacterized) summary["stop"] = StopSummary(config, log);
   return WriteFileAtomically((dir / "summary.json").string(), summary.dump(2) + "\n");
 }
 
@@ -143,10 +176,25 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
       return Status::Error(fmt::format("training diverged at iteration {}: a NaN or infinity in the {}; {}. {}",
                                        m.iteration, m.divergence, last_good, advice));
     }
+    // The stopping rule's check reads the networks only, after the
+    // iteration: the run's bits are those of the run without it.
+    progress.checked = IsStopCheckIteration(config, m.iteration);
+    if (progress.checked) {
+      const StopCheck check = RunStopCheck(trainer.maddpg(), config, m.iteration);
+      ++log.checks;
+      log.passing_checks = check.passed ? log.passing_checks + 1 : 0;
+      log.check_seconds += check.seconds;
+      log.last_check = ToJson(check).dump();
+      progress.check_passed = check.passed;
+      progress.last_check = BriefStopCheck(check, log.passing_checks, config.train.stop.patience);
+      if (log.passing_checks >= config.train.stop.patience) log.stopped_at = m.iteration;
+    }
+    progress.stops_characterized = log.stopped_at > 0;
     progress.iteration = m.iteration;
     progress.last_test_return = log.last_test_return;
     const bool go_on = !options.on_iteration || options.on_iteration(m, progress);
-    if (m.iteration == config.train.iterations) break;
+    // Complete either way: the final checkpoint records the stop, so a resume trains nothing more.
+    if (m.iteration == config.train.iterations || log.stopped_at > 0) break;
     const int interval = config.train.checkpoint_interval;
     if (interval > 0 && m.iteration % interval == 0) IMBUE_RETURN_IF_ERROR(save_checkpoint());
     if (!go_on) {
@@ -159,6 +207,7 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
   if (!metrics.flush()) return Status::Error(fmt::format("{}: write failed", metrics_path));
   IMBUE_RETURN_IF_ERROR(save_checkpoint());
   outcome.iteration = trainer.iteration();
+  outcome.characterized = log.stopped_at > 0;
   return WriteSummary(config, dir, trainer, log);
 }
 
@@ -333,14 +382,17 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   TrainOutcome outcome;
   outcome.resumed_from = trainer.iteration();
   outcome.checkpoint_path = checkpoint_path;
-  if (trainer.iteration() == config.train.iterations && fs::exists(dir / "summary.json")) {
+  // At its budget, or ended by the stopping rule (which its checkpoint records).
+  const bool complete = trainer.iteration() == config.train.iterations || log.stopped_at > 0;
+  outcome.characterized = log.stopped_at > 0;
+  if (complete && fs::exists(dir / "summary.json")) {
     outcome.already_complete = true;
     outcome.iteration = trainer.iteration();
     return outcome;
   }
   RemoveTemporaryFiles(dir);
   ++log.sessions;
-  if (trainer.iteration() == config.train.iterations) {
+  if (complete) {
     // Killed between the final checkpoint and the summary.
     outcome.iteration = trainer.iteration();
     IMBUE_RETURN_IF_ERROR(WriteFileAtomically((dir / "metrics.csv").string(), log.metrics_csv));
@@ -376,6 +428,30 @@ Status CheckTrainedWith(const RunConfig& config, const std::string& config_path,
   return OkStatus();
 }
 
+// The stopping rule's record against the config and the iteration: exactly
+// the checks the rule has run by then, a stop only where it passed as often as
+// the patience asks and only at the iteration the trainer stands at (the rule
+// ends the run there), and no pass count at which the run would have stopped.
+Status CheckStopRecord(const RunConfig& config, const RunLog& log, int64_t iteration) {
+  const StopRule& rule = config.train.stop;
+  int64_t checks = 0;
+  if (rule.when == StopWhen::kCharacterized) {
+    checks = iteration / rule.interval + (iteration == config.train.iterations && iteration % rule.interval != 0);
+  }
+  const bool stopped = log.stopped_at != 0;
+  const bool consistent =
+      log.checks == checks && log.passing_checks >= 0 && log.passing_checks <= log.checks &&
+      (!stopped || log.stopped_at == iteration) && stopped == (checks > 0 && log.passing_checks >= rule.patience) &&
+      std::isfinite(log.check_seconds) && log.check_seconds >= 0 && (log.checks > 0) == !log.last_check.empty();
+  if (!consistent) {
+    return Status::Error(fmt::format(
+        "its log's stopping-rule record ({} checks, the last {} passing, stopped at iteration {}) does not fit "
+        "its trainer at iteration {} and its config (train.stop_when = \"{}\", {} checks by then)",
+        log.checks, log.passing_checks, log.stopped_at, iteration, StopWhenName(rule.when), checks));
+  }
+  return OkStatus();
+}
+
 }  // namespace
 
 StatusOr<std::unique_ptr<Trainer>> RestoreCheckedTrainer(const RunConfig& config, const std::string& config_path,
@@ -392,6 +468,7 @@ StatusOr<std::unique_ptr<Trainer>> RestoreCheckedTrainer(const RunConfig& config
                                      "iterations",
                                      checkpoint_path, log.train_returns.size(), log.sessions, trainer->iteration()));
   }
+  IMBUE_RETURN_IF_ERROR(CheckStopRecord(config, log, trainer->iteration()).Prefixed(checkpoint_path));
   return trainer;
 }
 

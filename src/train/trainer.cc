@@ -29,6 +29,7 @@ RunSeeds RunSeeds::FromSeed(uint64_t seed) {
   seeds.noise = master.Fork();
   seeds.sample = master.Fork();
   seeds.test = master.Fork();
+  seeds.stop = master.Fork();
   return seeds;
 }
 

@@ -85,6 +85,15 @@ struct EvaluationOptions {
   // Called at the end of every episode with its trajectory (one JSON object);
   // may be empty.
   std::function<void(const nlohmann::json& trajectory)> on_episode;
+  // Episodes of the training distribution (EnvDefinition::Make) rather than
+  // evaluation's (MakeForEvaluation): the stopping rule's check, which must
+  // leave the episodes `imbue eval` measures on unseen.
+  bool training_distribution = false;
+  // Called after every episode with the counts so far (forbidden actions,
+  // successes; the environment's figures are not yet computed) and the
+  // episodes run; returning true ends the evaluation there, every figure then
+  // over the episodes run. May be empty.
+  std::function<bool(const Characterization& so_far, int episodes_run)> stop_early;
 };
 
 // Runs options.episodes episodes of env_definition's environment, reseeded

@@ -28,6 +28,28 @@ enum class MatmulChoice { kAuto, kBlocked, kEigen };
 const char* MatmulChoiceName(MatmulChoice choice);
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice);
 
+// train.stop_when: whether a run ends before train.iterations once its agents
+// are characterized (train/stopping.h). The budget, train.iterations, still
+// sets the exploration schedule, so a stopped run is exactly the first
+// iterations of the run that was not stopped.
+enum class StopWhen { kNever, kCharacterized };
+const char* StopWhenName(StopWhen when);
+bool ParseStopWhen(const std::string& name, StopWhen* when);
+
+// The stopping rule and its thresholds: every check_interval iterations the
+// deterministic policy runs the same `episodes` training-distribution
+// episodes; the run stops after `patience` consecutive checks that pass.
+struct StopRule {
+  StopWhen when = StopWhen::kNever;
+  int interval = 10;             // train.stop_interval; when not given, train.test_interval.
+  int episodes = 100;            // train.stop_episodes.
+  int patience = 2;              // train.stop_patience: consecutive passing checks.
+  int max_forbidden = 0;         // train.stop_max_forbidden: per agent, actions its prior forbids.
+  double min_success = 1.0;      // train.stop_min_success: per agent, where the environment defines success.
+  double min_optimal = 0.95;     // train.stop_min_optimal: per agent, where the analyzer reports optimal_fraction.
+  double max_policy_tv = -1;     // train.stop_max_policy_tv: per agent, TV(mu-bar, prior); negative: off.
+};
+
 struct TrainConfig {
   int iterations = 3000;
   int steps_per_iteration = 256;   // Joint environment steps collected per iteration.
@@ -38,6 +60,7 @@ struct TrainConfig {
   int threads = 1;                 // Eigen threads inside each matrix product.
   MatmulChoice matmul = MatmulChoice::kAuto;
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
+  StopRule stop;
 };
 
 // The most [[agents]] a config may have: a checkpoint holds at most 4096

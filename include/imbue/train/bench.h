@@ -3,10 +3,13 @@
 // iterations, timed per phase, beside the bare matrix-product throughput that
 // the same build and thread setting reach in the same process.
 
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "imbue/config/config.h"
+#include "imbue/core/status.h"
 
 namespace imbue {
 
@@ -44,5 +47,34 @@ TrainingBenchmark BenchmarkTraining(const RunConfig& config, int iterations, int
 double MeasureProductGflops(int width, int batch, int repetitions, int threads = 1);
 
 std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& results);
+
+// How long until a run's agents are characterized (train.stop_when, train/stopping.h):
+// whole runs, into scratch directories, seed by seed.
+struct CharacterizedRun {
+  uint64_t seed = 0;
+  bool characterized = false;  // Within the budget, train.iterations.
+  int64_t iterations = 0;      // Run: where the rule stopped it, or the budget.
+  double wall_seconds = 0;     // The whole run: directory, training, checks, checkpoints, summary.
+  double check_seconds = 0;    // Of which the stopping rule's checks.
+};
+
+struct TimeToCharacterized {
+  std::string name;
+  int budget = 0;  // train.iterations.
+  std::vector<CharacterizedRun> runs;
+};
+
+// Trains config (whose train.stop_when must be "characterized") once for each
+// of the seeds config.seed, config.seed + 1, ..., calling on_run (may be
+// empty) after each.
+StatusOr<TimeToCharacterized> BenchmarkTimeToCharacterized(
+    const RunConfig& config, int seeds, const std::function<void(const CharacterizedRun&)>& on_run = {});
+
+// One row per run, as on_run sees them.
+std::string FormatCharacterizedRun(const std::string& name, const CharacterizedRun& run);
+std::string CharacterizedRunHeader();
+// Per preset: how many seeds were characterized, the median and range of their
+// seconds and iterations, and the checks' share of the run time.
+std::string FormatTimeToCharacterized(const std::vector<TimeToCharacterized>& results);
 
 }  // namespace imbue

@@ -5,6 +5,7 @@
 //   checkpoint.bin everything needed to continue (io/checkpoint.h), written
 //                  every train.checkpoint_interval iterations and at the end
 //   summary.json   what the run was and what it reached, once it is complete
+//                  (at train.iterations, or where train.stop_when ended it)
 //
 // A run stopped at any moment (SIGKILL included) continues with
 // ResumeRunDirectory from its last checkpoint and ends bit-identical to the
@@ -20,6 +21,7 @@
 #include "imbue/config/config.h"
 #include "imbue/core/status.h"
 #include "imbue/io/checkpoint.h"
+#include "imbue/train/stopping.h"
 #include "imbue/train/trainer.h"
 
 namespace imbue {
@@ -31,6 +33,14 @@ struct RunProgress {
   int64_t session_start_iteration = 0;  // Where this session (a resume) began.
   int64_t session_start_steps = 0;
   double last_test_return = 0;  // NaN before the first test.
+  // The stopping rule (train.stop_when): the last check in a few words
+  // (stopping.h's BriefStopCheck; empty before the first), whether this
+  // iteration ran one and it passed, and whether the run ends here because
+  // the rule holds.
+  std::string last_check;
+  bool checked = false;
+  bool check_passed = false;  // This iteration's check, where it ran one.
+  bool stops_characterized = false;
 };
 
 struct TrainOptions {
@@ -45,6 +55,9 @@ struct TrainOptions {
 // How a run that did not fail ended.
 struct TrainOutcome {
   bool stopped = false;       // on_iteration asked to stop before the end.
+  // The stopping rule ended the run, complete, at `iteration` (which may be
+  // the budget's last): a resume of it trains nothing more.
+  bool characterized = false;
   int64_t iteration = 0;      // Iterations completed (and checkpointed).
   int64_t resumed_from = 0;   // The checkpoint's iteration a resume started from.
   bool already_complete = false;  // A resume found nothing left to do.

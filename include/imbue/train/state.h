@@ -66,6 +66,13 @@ struct RunLog {
   double update_seconds = 0;
   double wall_seconds = 0;            // Summed over every session of the run.
   int64_t sessions = 1;               // 1 + the number of resumes.
+  // The stopping rule (train.stop_when, train/stopping.h), over every session;
+  // in the checkpoint from format 4 on (earlier files: no checks, not stopped).
+  int64_t checks = 0;                 // Checks run.
+  int64_t passing_checks = 0;         // Consecutive passing checks up to the last one.
+  int64_t stopped_at = 0;             // The iteration the rule ended the run at; 0 while it has not.
+  double check_seconds = 0;           // Time the checks took.
+  std::string last_check;             // The last check's figures (JSON text); empty before the first.
 };
 
 // "agent 1 target critic": network k of Maddpg::Networks().

@@ -44,6 +44,7 @@ struct RunSeeds {
   uint64_t noise;   // Exploration.
   uint64_t sample;  // Replay sampling.
   uint64_t test;    // Testing-return episodes.
+  uint64_t stop;    // The stopping rule's check episodes (train/stopping.h); forked last, so the others are as before.
   static RunSeeds FromSeed(uint64_t seed);
 };
 
