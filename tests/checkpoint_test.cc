@@ -137,7 +137,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   EXPECT_EQ(bytes.substr(0, 8), "IMBUECKP");
   uint32_t version = 0;
   std::memcpy(&version, bytes.data() + 8, sizeof(version));
-  EXPECT_EQ(version, 3u);
+  EXPECT_EQ(version, 4u);
   EXPECT_EQ(version, kCheckpointVersion);
   uint64_t stored_hash = 0;
   std::memcpy(&stored_hash, bytes.data() + bytes.size() - 8, sizeof(stored_hash));
@@ -146,7 +146,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   Checkpoint parsed;
   const Status parse = ParseCheckpoint(bytes, &parsed);
   ASSERT_TRUE(parse.ok()) << parse.message();
-  EXPECT_EQ(parsed.format_version, 3u);
+  EXPECT_EQ(parsed.format_version, 4u);
   EXPECT_EQ(parsed.trainer.env_kind, "grid");
   EXPECT_EQ(SerializeCheckpoint(parsed), bytes);
   EXPECT_EQ(parsed.config_toml, original.config_toml);
@@ -263,12 +263,16 @@ TEST(Checkpoint, EverySingleBitFlipIsRejected) {
   }
   EXPECT_EQ(cases, static_cast<int>(8 * bytes.size()));
   EXPECT_EQ(kinds["magic"], 64);
-  // Of the version's 32 bits, one turns version 3 into 2, which this build
-  // also reads: the checksum rejects that one; the other 31 name the version.
-  EXPECT_EQ(kinds["version"], 31);
-  flipped[8] = static_cast<char>(bytes[8] ^ 1);
-  const std::string to_version_2 = ParseError(flipped);
-  EXPECT_NE(to_version_2.find("checksum"), std::string::npos) << to_version_2;
+  // No single flip turns version 4 into another this build reads (2 or 3):
+  // all 32 name the version. A version this build reads, written over it
+  // without resealing, is the checksum's to reject.
+  EXPECT_EQ(kinds["version"], 32);
+  for (const char older : {2, 3}) {
+    flipped[8] = older;
+    const std::string to_older = ParseError(flipped);
+    EXPECT_NE(to_older.find("checksum"), std::string::npos) << to_older;
+  }
+  flipped[8] = bytes[8];
   RecordProperty("bit_flips", cases);
   std::cout << "[ checkpoint ] " << cases << " bit flips rejected:";
   for (const auto& [kind, count] : kinds) std::cout << " " << kind << " " << count;
@@ -296,11 +300,11 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   EXPECT_NE(error.find("only the networks"), std::string::npos) << error;  // Model-only: cannot be resumed.
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
-  std::string v4 = TinyBytes();
-  Poke<uint32_t>(v4, 8, 4);
-  error = ParseError(Reseal(v4));
-  EXPECT_NE(error.find("version 4"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 3"), std::string::npos) << error;
+  std::string v5 = TinyBytes();
+  Poke<uint32_t>(v5, 8, 5);
+  error = ParseError(Reseal(v5));
+  EXPECT_NE(error.find("version 5"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 4"), std::string::npos) << error;
   EXPECT_EQ(error.find("only the networks"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
@@ -308,7 +312,7 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   Poke<uint32_t>(v0, 8, 0);
   error = ParseError(Reseal(v0));
   EXPECT_NE(error.find("version 0"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 3"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 4"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 }
 

@@ -398,7 +398,7 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   json report;
   ASSERT_NO_THROW(report = json::parse(r.out)) << r.out;
   EXPECT_EQ(report["file"], path);
-  EXPECT_EQ(report["format_version"], 3);
+  EXPECT_EQ(report["format_version"], 4);
   EXPECT_EQ(report["env"], "grid");
   EXPECT_EQ(report["iteration"], DataRows(ReadAll((Base() / "metrics.csv").string())));
   EXPECT_EQ(report["iteration"], 3);
@@ -429,7 +429,7 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   const CliResult table = RunCli({"inspect", path}, dir);
   ASSERT_EQ(table.exit_code, 0) << table.err;
   for (const char* tag : tags) EXPECT_NE(table.out.find(tag), std::string::npos) << tag;
-  EXPECT_NE(table.out.find("format version 3"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("format version 4"), std::string::npos) << table.out;
   EXPECT_NE(table.out.find("environment \"grid\""), std::string::npos) << table.out;
 }
 
