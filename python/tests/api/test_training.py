@@ -202,3 +202,36 @@ def test_text_progress_draws_a_bar(tmp_path, config_path):
                 progress=imbue.TextProgress(stream=stream, min_interval=0))
     text = stream.getvalue()
     assert "40/40 100.0%" in text and text.endswith("\n") and "\r" in text
+
+
+# A stopping rule that every check passes (train.stop_when, docs/algorithm.md): the run ends at its second check.
+LENIENT_STOP = {"train.stop_when": "characterized", "train.stop_interval": 5, "train.stop_patience": 2,
+                "train.stop_min_success": 0, "train.stop_min_optimal": 0, "train.stop_max_forbidden": 100000}
+
+
+def test_the_stopping_rule_from_overrides_and_from_a_config_dict(tmp_path, config_path):
+    seen = []
+    run = imbue.train(config_path("paper-single.toml"), overrides=dict(SHORT, **LENIENT_STOP), out=tmp_path / "o",
+                      progress=lambda p: seen.append((p["iteration"], p["last_check"], p["stops_characterized"])))
+    assert run.outcome["characterized"] and not run.outcome["stopped"] and run.outcome["iteration"] == 10
+    assert seen[-1][0] == 10 and seen[-1][2] and "passed (2/2)" in seen[-1][1]
+    assert seen[3] == (4, None, False) and "passed (1/2)" in seen[4][1]
+    assert run.summary["iterations"] == 10 and run.summary["iteration_budget"] == 40
+    assert run.summary["stop"]["characterized"] and run.summary["stop"]["iteration"] == 10
+    assert len(run.metrics()["iteration"]) == 10
+    with open(tmp_path / "o" / "config.toml", "rb") as f:
+        assert tomllib.load(f)["train"]["stop_patience"] == 2
+    # Complete: a resume trains nothing.
+    again = imbue.resume(tmp_path / "o", progress=False)
+    assert again.outcome["already_complete"] and again.outcome["characterized"] and again.outcome["iteration"] == 10
+
+    # The same keys in a config dict's [train] table; a setting without the rule names its key.
+    with open(config_path("paper-single.toml"), "rb") as f:
+        config = tomllib.load(f)
+    config["train"].update({k.split(".")[1]: v for k, v in dict(SHORT, **LENIENT_STOP).items()})
+    from_dict = imbue.train(config, out=tmp_path / "d", progress=False)
+    for a, b in zip(probe(run), probe(from_dict)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(imbue.Error, match=r"train\.stop_patience"):
+        imbue.train(config_path("paper-single.toml"), overrides={"train.stop_patience": 3}, out=tmp_path / "bad",
+                    progress=False)
