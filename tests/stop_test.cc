@@ -428,16 +428,25 @@ TEST(StopRun, AStopRecordThatDoesNotFitItsRunIsRefused) {
   EXPECT_TRUE(RestoreCheckedTrainer(config, run + "/config.toml", good, run + "/checkpoint.bin").ok());
 }
 
-// Long: a 4x4 grid, trained with the rule at its defaults (100 episodes,
-// patience 2, no forbidden action, every episode a success, 95% on the
-// constrained shortest path), must stop well before its budget, and what it
-// learned must hold on 1000 evaluation episodes it never saw.
+// Long: a 4x4 grid (its noise decaying over the first 30% of the budget),
+// trained with the rule (100 episodes, patience 2, no forbidden action, every
+// episode a success, every episode on the constrained shortest path), must
+// stop well before its budget, and what it learned must hold on 1000
+// evaluation episodes it never saw: no forbidden action, every episode a
+// success, at least 95% on the shortest path. The check asks for every
+// episode on the shortest path, not the default 95%, because one destination
+// of this grid's 15 is 6.7% of the episodes: at the default, seed 1 stopped
+// at iteration 540 with one destination off its shortest path (93.7% on
+// evaluation, at least 95% on its check's episodes), and with 300 check
+// episodes seed 2 did the same at 700 (exactly 95.0% on its check).
 TEST(StopLearning, ASmallGridStopsCharacterizedAndHoldsOnUnseenEpisodes) {
   StatusOr<RunConfig> loaded = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/paper-single.toml",
                                              On({{"env.width", "4"},
                                                  {"env.height", "4"},
                                                  {"env.start", "[2, 0]"},
                                                  {"algo.hidden_width", "64"},
+                                                 {"explore.decay_fraction", "0.3"},
+                                                 {"train.stop_min_optimal", "1"},
                                                  {"train.batch_threads", "1"},
                                                  {"train.iterations", "3000"}}));
   ASSERT_TRUE(loaded.ok()) << loaded.message();
@@ -446,7 +455,9 @@ TEST(StopLearning, ASmallGridStopsCharacterizedAndHoldsOnUnseenEpisodes) {
   const StatusOr<TrainOutcome> trained = TrainToDirectory(config, dir / "run");
   ASSERT_TRUE(trained.ok()) << trained.message();
   ASSERT_TRUE(trained->characterized) << "not characterized within " << config.train.iterations << " iterations";
-  EXPECT_LE(trained->iteration, config.train.iterations / 3) << "stopped, but not well before its budget";
+  // Seeds 1-5 stopped at 570-950 (the scripts/build.sh build) and held at 100% optimal: half the budget
+  // leaves room for another build's rounding, which trains as another seed would.
+  EXPECT_LE(trained->iteration, config.train.iterations / 2) << "stopped, but not well before its budget";
   std::cout << "stopped characterized at iteration " << trained->iteration << "\n";
 
   const StatusOr<LoadedRun> run = LoadRunDirectory(dir / "run");

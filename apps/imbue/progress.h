@@ -36,7 +36,7 @@ class ProgressLine {
     // Rates and the ETA count from where this session started (a resume starts midway).
     const double elapsed = std::max(std::chrono::duration<double>(now - start_).count(), 1e-9);
     const double done = static_cast<double>(m.iteration - p.session_start_iteration);
-    const double eta = elapsed / std::max(done, 1.0) * static_cast<double>(total - m.iteration);
+    const double eta = last ? 0.0 : elapsed / std::max(done, 1.0) * static_cast<double>(total - m.iteration);
     std::string line =
         fmt::format("iter {:>6}/{} | {:>8.0f} steps/s | train return {:>8.2f} | test return {:>8.2f} | ETA {:>5.0f}s",
                     m.iteration, total, static_cast<double>(m.env_steps - p.session_start_steps) / elapsed,

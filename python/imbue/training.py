@@ -61,7 +61,8 @@ def _progress(progress):
 def _env_factory(env):
     """A zero-argument callable making fresh copies of the user's environment:
     one to read its spec from, then one per environment imbue runs (a trainer
-    runs two: training and testing). An environment object is copied with
+    runs two: training and testing; with train.stop_when = "characterized",
+    one more for each check of the stopping rule). An environment object is copied with
     copy.deepcopy (the object itself is never stepped); a callable (a class,
     a function) is called."""
     if env is None:
