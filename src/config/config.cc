@@ -187,12 +187,12 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("updates_per_iteration", &train.updates_per_iteration, 0, 1 << 20);
   reader.Int("test_interval", &train.test_interval, 1, 100000000);
   reader.Int("test_episodes", &train.test_episodes, 0, 1 << 20);
+  ReadStopRule(reader, config);  // After test_interval, its interval's default.
   reader.Int("threads", &train.threads, 1, 256);
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
   reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "eigen"});
-  ReadStopRule(reader, config);
   reader.RejectUnknownKeys();
 }
 
@@ -507,11 +507,6 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("updates_per_iteration", std::to_string(train.updates_per_iteration));
   line("test_interval", std::to_string(train.test_interval));
   line("test_episodes", std::to_string(train.test_episodes));
-  line("checkpoint_interval", std::to_string(train.checkpoint_interval));
-  line("threads", std::to_string(train.threads));
-  line("agent_threads", std::to_string(algo.agent_threads));
-  line("batch_threads", std::to_string(algo.batch_threads));
-  line("matmul", TomlString(MatmulChoiceName(train.matmul)));
   // The rule's settings only with the rule: with "never" they are refused.
   const StopRule& stop = train.stop;
   line("stop_when", TomlString(StopWhenName(stop.when)));
@@ -524,6 +519,11 @@ std::string RunConfigToToml(const RunConfig& config) {
     line("stop_min_optimal", TomlReal(stop.min_optimal));
     if (stop.max_policy_tv >= 0) line("stop_max_policy_tv", TomlReal(stop.max_policy_tv));
   }
+  line("checkpoint_interval", std::to_string(train.checkpoint_interval));
+  line("threads", std::to_string(train.threads));
+  line("agent_threads", std::to_string(algo.agent_threads));
+  line("batch_threads", std::to_string(algo.batch_threads));
+  line("matmul", TomlString(MatmulChoiceName(train.matmul)));
   return out;
 }
 
