@@ -92,17 +92,17 @@ void SetEigenThreads(int threads) {
 #endif
 }
 
+// The separate passes of layers.h, one vectorized pass per operation, so
+// that Eigen's path (and the one-column path) keep their speed and bits.
 void ApplyEpilogue(const Epilogue& epilogue, float* c, Eigen::Index ldc, Eigen::Index rows, Eigen::Index cols) {
-  for (Eigen::Index j = 0; j < cols; ++j) {
-    float* column = c + j * ldc;
-    const float* positive = epilogue.positive != nullptr ? epilogue.positive + j * epilogue.positive_stride : nullptr;
-    for (Eigen::Index i = 0; i < rows; ++i) {
-      float value = column[i];
-      if (epilogue.bias != nullptr) value = value + epilogue.bias[i];
-      if (epilogue.relu) value = std::max(value, 0.0f);  // NaN kept, as Eigen's cwiseMax
-      if (positive != nullptr && !(positive[i] > 0.0f)) value = 0.0f;
-      column[i] = value;
-    }
+  using Strided = Eigen::Map<Eigen::MatrixXf, 0, Eigen::OuterStride<>>;
+  using ConstStrided = Eigen::Map<const Eigen::MatrixXf, 0, Eigen::OuterStride<>>;
+  Strided result(c, rows, cols, Eigen::OuterStride<>(ldc));
+  if (epilogue.bias != nullptr) result.colwise() += Eigen::Map<const Eigen::VectorXf>(epilogue.bias, rows);
+  if (epilogue.relu) result = result.cwiseMax(0.0f);
+  if (epilogue.positive != nullptr) {
+    const ConstStrided positive(epilogue.positive, rows, cols, Eigen::OuterStride<>(epilogue.positive_stride));
+    result = (positive.array() > 0.0f).select(result.array(), 0.0f).matrix();
   }
 }
 
