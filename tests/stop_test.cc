@@ -158,6 +158,22 @@ TEST(StopConfig, ARuleWithNothingToCheckIsRefused) {
 }
 
 // Characterize's early end: what the stopping rule's check relies on to stay cheap.
+// The shipped stopping preset is paper-single with the rule, its stricter
+// shortest-path criterion and half the budget: nothing else differs.
+TEST(StopConfig, TheStoppingPresetIsPaperSingleWithTheRuleAndHalfTheBudget) {
+  const std::string dir = std::string(IMBUE_SOURCE_DIR) + "/configs/";
+  const StatusOr<RunConfig> stop = LoadRunConfig(dir + "paper-single-stop.toml");
+  ASSERT_TRUE(stop.ok()) << stop.status().message();
+  EXPECT_EQ(stop->train.stop.when, StopWhen::kCharacterized);
+  EXPECT_EQ(stop->train.stop.min_optimal, 1.0);
+  EXPECT_EQ(stop->train.iterations, 1500);
+  const StatusOr<RunConfig> single = LoadRunConfig(
+      dir + "paper-single.toml", {{"name", "\"paper-single-stop\""}, {"train.iterations", "1500"},
+                                  {"train.stop_when", "\"characterized\""}, {"train.stop_min_optimal", "1.0"}});
+  ASSERT_TRUE(single.ok()) << single.status().message();
+  EXPECT_EQ(RunConfigToToml(*stop), RunConfigToToml(*single));
+}
+
 TEST(StopCheck, CharacterizeEndsWhereStopEarlySays) {
   const RunConfig config = SmallPreset("paper-single.toml");
   Trainer trainer(config);
