@@ -25,6 +25,7 @@ add_executable(imbue_tests
   thread_team_test.cc
   matmul_test.cc
   matmul_bf16_test.cc
+  bf16_act_test.cc
   memory_test.cc
   vector_env_test.cc
 )

@@ -141,12 +141,21 @@ void Maddpg::Act(std::span<const float> observations, Eigen::MatrixXf& distribut
   distributions.resize(num_actions_, num_agents());
   act_workspaces_.resize(num_agents());
   // Batch-1 inference is bound by reading the weights; the agents' actors are
-  // read side by side when agent threads are allowed.
+  // read side by side when agent threads are allowed, and from bf16 copies,
+  // half the bytes, where the run's settings name the "act" role. A copy is
+  // packed on the agent's own thread at the first step after its actor changed.
   ForEachOnTeam(num_agents(), [&](int i) {
     ActWorkspace& w = act_workspaces_[i];
+    const nn::Mlp& actor = agents_[i].actor;
     w.observation = Eigen::Map<const Eigen::VectorXf>(observations.data() + observation_offsets_[i],
                                                       observation_sizes_[i]);
-    agents_[i].actor.Infer(w.observation, w.distribution, w.scratch_a, w.scratch_b);
+    if (nn::CurrentMatmulKernel() == nn::MatmulKernel::kBf16 &&
+        nn::Includes(nn::CurrentBf16Roles(), nn::ProductRole::kAct)) {
+      actor.PackBf16(&w.bf16_actor);
+      actor.InferBf16(w.bf16_actor, w.observation, w.distribution, w.scratch_a, w.scratch_b);
+    } else {
+      agents_[i].actor.Infer(w.observation, w.distribution, w.scratch_a, w.scratch_b);
+    }
     distributions.col(i) = w.distribution;
   });
 }

@@ -142,8 +142,7 @@ void ReadExplore(const toml::table& table, RunConfig& config) {
 
 std::string ProductRolesToToml(nn::ProductRoles roles) {
   std::string out;
-  for (nn::ProductRole role :
-       {nn::ProductRole::kForward, nn::ProductRole::kInputGradient, nn::ProductRole::kWeightGradient}) {
+  for (nn::ProductRole role : nn::kProductRoles) {
     if (nn::Includes(roles, role)) out += (out.empty() ? "" : ", ") + TomlString(nn::ProductRoleName(role));
   }
   return "[" + out + "]";
@@ -211,7 +210,8 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
       nn::ProductRole role;
       if (!ParseProductRole(name, &role)) {
         reader.Fail("bf16_products", *node,
-                    "an array of \"forward\", \"input_gradient\", \"weight_gradient\", got \"" + name + "\"");
+                    "an array of \"forward\", \"input_gradient\", \"weight_gradient\", \"act\", got \"" + name +
+                        "\"");
       }
       train.bf16_products |= static_cast<nn::ProductRoles>(role);
     }

@@ -56,12 +56,13 @@ const char* ProductRoleName(ProductRole role) {
     case ProductRole::kForward: return "forward";
     case ProductRole::kInputGradient: return "input_gradient";
     case ProductRole::kWeightGradient: return "weight_gradient";
+    case ProductRole::kAct: return "act";
   }
   return "?";
 }
 
 bool ParseProductRole(const std::string& name, ProductRole* role) {
-  for (ProductRole r : {ProductRole::kForward, ProductRole::kInputGradient, ProductRole::kWeightGradient}) {
+  for (ProductRole r : kProductRoles) {
     if (name == ProductRoleName(r)) {
       *role = r;
       return true;

@@ -185,9 +185,106 @@ PackBuffers& ThreadPackBuffers() {
   return buffers;
 }
 
+
+// A packed matrix-vector product's panels come in groups of up to 8 (128
+// rows): 8 accumulators hide vdpbf16ps's latency, and within a group the
+// words of one pair step are adjacent, so the product reads A sequentially.
+constexpr Index kVectorGroup = 8;
+
+// The 16-row panels [panel0, panel0 + group) of A, depth pairs: word
+// (q * group + g) * 16 + r holds rows panel0 + g's row r at steps 2q, 2q + 1.
+void PackVectorGroup(const MatmulOperand& a, Index panel0, Index group, uint32_t* out) {
+  const Index pairs = Pairs(a.cols);
+  for (Index q = 0; q < pairs; ++q) {
+    const float* even_column = a.data + 2 * q * a.outer_stride;
+    const bool has_odd = 2 * q + 1 < a.cols;
+    for (Index g = 0; g < group; ++g) {
+      const Index row0 = (panel0 + g) * 16;
+      const __mmask16 mask = RowMask(a.rows - row0);
+      const __m512 even = _mm512_maskz_loadu_ps(mask, even_column + row0);
+      const __m512 odd =
+          has_odd ? _mm512_maskz_loadu_ps(mask, even_column + a.outer_stride + row0) : _mm512_setzero_ps();
+      _mm512_storeu_si512(out + (q * group + g) * 16, PairWords(even, odd));
+    }
+  }
+}
+
+// sums[g] = the group's panel g times x, from x's pair words. Few panels
+// would wait on the latency of one accumulator each, so kChains accumulators
+// take alternate pairs and are summed at the end, always in the same order.
+template <int kGroup>
+void MatrixVectorGroup(const uint32_t* __restrict words, Index pairs, const uint32_t* __restrict x_words,
+                       __m512* sums) {
+  constexpr int kChains = kGroup >= 6 ? 1 : kGroup >= 3 ? 2 : 4;
+  __m512 acc[kChains][kGroup];
+  for (int c = 0; c < kChains; ++c) {
+    for (int g = 0; g < kGroup; ++g) acc[c][g] = _mm512_setzero_ps();
+  }
+  const auto step = [&](Index q, __m512* chain) {
+    const __m512bh xq = reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(x_words[q])));
+#pragma GCC unroll 8
+    for (int g = 0; g < kGroup; ++g) {
+      const __m512bh w = reinterpret_cast<__m512bh>(_mm512_loadu_si512(words + (q * kGroup + g) * 16));
+      chain[g] = _mm512_dpbf16_ps(chain[g], w, xq);
+    }
+  };
+  Index q = 0;
+  for (; q + kChains <= pairs; q += kChains) {
+#pragma GCC unroll 4
+    for (int c = 0; c < kChains; ++c) step(q + c, acc[c]);
+  }
+  for (int c = 0; q < pairs; ++q, ++c) step(q, acc[c]);
+  for (int g = 0; g < kGroup; ++g) {
+    __m512 value = acc[0][g];
+    for (int c = 1; c < kChains; ++c) value = _mm512_add_ps(value, acc[c][g]);
+    sums[g] = value;
+  }
+}
+
+using MatrixVectorGroupFn = void (*)(const uint32_t*, Index, const uint32_t*, __m512*);
+constexpr MatrixVectorGroupFn kMatrixVectorGroups[kVectorGroup] = {
+    &MatrixVectorGroup<1>, &MatrixVectorGroup<2>, &MatrixVectorGroup<3>, &MatrixVectorGroup<4>,
+    &MatrixVectorGroup<5>, &MatrixVectorGroup<6>, &MatrixVectorGroup<7>, &MatrixVectorGroup<8>};
+
 }  // namespace
 
 bool Bf16MatmulAvailable() { return true; }
+
+void PackBf16Matrix(const MatmulOperand& a, Bf16PackedMatrix* packed) {
+  if (a.transposed || a.outer_stride < a.rows) throw std::invalid_argument("PackBf16Matrix: a plain matrix only");
+  const Index panels = (a.rows + 15) / 16;
+  packed->rows = a.rows;
+  packed->depth = a.cols;
+  packed->words.resize(panels * 16 * Pairs(a.cols));
+  for (Index panel0 = 0; panel0 < panels; panel0 += kVectorGroup) {
+    const Index group = std::min(kVectorGroup, panels - panel0);
+    PackVectorGroup(a, panel0, group, packed->words.data() + panel0 * 16 * Pairs(a.cols));
+  }
+}
+
+void Bf16MatrixVector(const Bf16PackedMatrix& a, const float* x, float* y, const Epilogue& epilogue) {
+  const Index pairs = Pairs(a.depth);
+  if (a.rows == 0) return;
+  // x's pair words, 16 per 32 steps (zero past the depth).
+  thread_local std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> x_words;
+  if (static_cast<Index>(x_words.size()) < RoundUp(pairs, 16)) x_words.resize(RoundUp(pairs, 16));
+  for (Index k0 = 0; k0 < a.depth; k0 += 32) {
+    _mm512_storeu_ps(reinterpret_cast<float*>(x_words.data() + k0 / 2), ContiguousPairs(x + k0, a.depth - k0));
+  }
+  const Index panels = (a.rows + 15) / 16;
+  __m512 sums[kVectorGroup];
+  for (Index panel0 = 0; panel0 < panels; panel0 += kVectorGroup) {
+    const Index group = std::min(kVectorGroup, panels - panel0);
+    kMatrixVectorGroups[group - 1](a.words.data() + panel0 * 16 * pairs, pairs, x_words.data(), sums);
+    for (Index g = 0; g < group; ++g) {
+      const Index row0 = (panel0 + g) * 16;
+      const __mmask16 mask = RowMask(a.rows - row0);
+      __m512 value = sums[g];
+      if (!epilogue.empty()) value = simd::FinishEntries(simd::TileEpilogue(epilogue, row0, 0), value, mask, 0, 0);
+      _mm512_mask_storeu_ps(y + row0, mask, value);
+    }
+  }
+}
 
 void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
                 const Epilogue& epilogue) {
@@ -239,6 +336,16 @@ void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index 
 #else
 
 bool Bf16MatmulAvailable() { return false; }
+
+void PackBf16Matrix(const MatmulOperand&, Bf16PackedMatrix*) {
+  throw std::invalid_argument(
+      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+void Bf16MatrixVector(const Bf16PackedMatrix&, const float*, float*, const Epilogue&) {
+  throw std::invalid_argument(
+      "the bf16 matrix-vector product needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
 
 void Bf16Matmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
   throw std::invalid_argument(

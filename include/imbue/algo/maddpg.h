@@ -167,6 +167,7 @@ class Maddpg {
     Eigen::MatrixXf observation;   // [obs, 1]
     Eigen::MatrixXf distribution;  // [M, 1]
     Eigen::MatrixXf scratch_a, scratch_b;
+    nn::Bf16Weights bf16_actor;    // The actor's weights for the "act" role, packed per version.
   };
   std::vector<ActWorkspace> act_workspaces_;
 

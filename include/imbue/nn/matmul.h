@@ -14,8 +14,12 @@
 // with AVX512-BF16's vdpbf16ps, two depth steps per instruction. It exists in
 // builds for a CPU with AVX512-BF16. It computes only the products whose role
 // (forward, input gradient, weight gradient) the calling thread's settings
-// name; the rest, and one-column products, take the blocked fp32 kernel.
-// Master weights, gradients and Adam's moments stay fp32 throughout.
+// name; the rest take the blocked fp32 kernel. One-column products (an actor
+// choosing one action) take the fp32 matrix-vector path, except where the
+// "act" role is named: then an actor reads a bf16 copy of its weights, packed
+// once each time they change (Bf16PackedMatrix below, nn/mlp.h's
+// Bf16Weights), since a rollout's steps read the same weights hundreds of
+// times. Master weights, gradients and Adam's moments stay fp32 throughout.
 //
 // The two round differently, so a run's numbers depend on the kernel; each is
 // deterministic for a given build. The kernel, and the number of threads
@@ -24,9 +28,11 @@
 // everything it runs, so two trainers in one process never change each
 // other's numbers.
 
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -35,13 +41,16 @@ namespace imbue::nn {
 enum class MatmulKernel { kEigen, kBlocked, kBf16 };
 
 // What a product computes in a network's step (layers.h): y = W x, the
-// input gradient W^T dy, or the weight gradient dy x^T.
-enum class ProductRole : unsigned { kForward = 1, kInputGradient = 2, kWeightGradient = 4 };
+// input gradient W^T dy, or the weight gradient dy x^T; or an actor's
+// one-column y = W x when agents act (rollout, test and evaluation steps).
+enum class ProductRole : unsigned { kForward = 1, kInputGradient = 2, kWeightGradient = 4, kAct = 8 };
+inline constexpr ProductRole kProductRoles[] = {ProductRole::kForward, ProductRole::kInputGradient,
+                                                ProductRole::kWeightGradient, ProductRole::kAct};
 // A set of roles, as a bit mask of ProductRole values.
 using ProductRoles = unsigned;
-inline constexpr ProductRoles kAllProductRoles = 7;
+inline constexpr ProductRoles kAllProductRoles = 15;
 constexpr bool Includes(ProductRoles roles, ProductRole role) { return (roles & static_cast<unsigned>(role)) != 0; }
-// "forward", "input_gradient", "weight_gradient".
+// "forward", "input_gradient", "weight_gradient", "act".
 const char* ProductRoleName(ProductRole role);
 bool ParseProductRole(const std::string& name, ProductRole* role);
 
@@ -134,6 +143,24 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eig
 // first use and are then reused.
 void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate,
                 const Epilogue& epilogue = {});
+
+// A plain matrix A [rows, depth] rounded to bf16 and packed for
+// Bf16MatrixVector: 16-row panels of pair words (the bf16 of depth steps 2q
+// and 2q + 1 in one 32-bit word), interleaved in groups of up to 8 panels so
+// that a product reads the words in one sequential pass. Packing again into
+// the same value reuses its storage.
+struct Bf16PackedMatrix {
+  std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> words;
+  Eigen::Index rows = 0;
+  Eigen::Index depth = 0;
+};
+void PackBf16Matrix(const MatmulOperand& a, Bf16PackedMatrix* packed);
+
+// y [rows] = A x for a packed A and x [depth] (rounded to bf16 as it is
+// read), products summed in fp32, then the epilogue. Within the same bound as
+// Bf16Matmul. Callers check Bf16MatmulAvailable(). Allocates nothing after a
+// thread's first use at a given depth.
+void Bf16MatrixVector(const Bf16PackedMatrix& a, const float* x, float* y, const Epilogue& epilogue = {});
 
 // Below these sizes the blocked kernel's padding to 32 x 12 tiles costs more
 // than it saves (an output layer has 1-3 rows, an input layer a few columns).

@@ -5,7 +5,9 @@
 // updates, checkpoints and NaN checks each touch one contiguous array.
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <vector>
 
@@ -15,6 +17,23 @@
 namespace imbue::nn {
 
 enum class OutputActivation { kIdentity, kSoftmax };
+
+// A process-wide sequence of parameter versions (1, 2, ...): a network takes a
+// fresh one whenever its parameters may change, and a copy keeps its source's,
+// so two networks with the same version hold the same parameters.
+inline uint64_t NextParameterVersion() {
+  static std::atomic<uint64_t> last{0};
+  return last.fetch_add(1, std::memory_order_relaxed) + 1;
+}
+
+// A float network's weights rounded to bf16 and packed for one-column
+// inference (BasicMlp::InferBf16): an actor's rollout steps read them
+// hundreds of times between two updates. version is the network's
+// parameter_version() when they were packed; 0: never.
+struct Bf16Weights {
+  std::vector<Bf16PackedMatrix> layers;  // Per layer; rows 0 where the layer stays fp32.
+  uint64_t version = 0;
+};
 
 struct MlpShape {
   int input = 1;
@@ -64,15 +83,35 @@ class BasicMlp {
 
   const MlpShape& shape() const { return shape_; }
   Eigen::Index num_parameters() const { return parameters_.size(); }
-  VectorS& parameters() { return parameters_; }
+  // Mutable access to the parameters gives the network a new version, which
+  // tells packed copies (Bf16Weights) to pack again: change them through
+  // parameters(), weights(k) or bias(k) before the next inference that reads
+  // a packed copy, not through a reference kept from before it.
+  VectorS& parameters() {
+    version_ = NextParameterVersion();
+    return parameters_;
+  }
   const VectorS& parameters() const { return parameters_; }
+  uint64_t parameter_version() const { return version_; }
   VectorS& gradients() { return gradients_; }
   const VectorS& gradients() const { return gradients_; }
   int num_layers() const { return static_cast<int>(layers_.size()); }
 
   // Layer k's weights [out, in] and bias [out], as views of the flat storage.
-  MatrixMap weights(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
-  VectorMap bias(int k) { return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
+  MatrixMap weights(int k) {
+    version_ = NextParameterVersion();
+    return WeightsView(k);
+  }
+  VectorMap bias(int k) {
+    version_ = NextParameterVersion();
+    return BiasView(k);
+  }
+  Eigen::Map<const MatrixS> weights(int k) const {
+    return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in};
+  }
+  Eigen::Map<const VectorS> bias(int k) const {
+    return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out};
+  }
   MatrixMap weight_gradients(int k) { return {gradients_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
   VectorMap bias_gradients(int k) { return {gradients_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
 
@@ -101,9 +140,9 @@ class BasicMlp {
       MatrixS& out = activations_[k + 1];
       out.resize(layers_[k].out, x.cols());
       if (k < num_layers() - 1) {
-        LinearReluForward(weights(k), bias(k), activations_[k], out);
+        LinearReluForward(WeightsView(k), BiasView(k), activations_[k], out);
       } else {
-        LinearForward(weights(k), bias(k), activations_[k], out);
+        LinearForward(WeightsView(k), BiasView(k), activations_[k], out);
         ActivateOutput(out);
       }
     }
@@ -123,9 +162,9 @@ class BasicMlp {
       out.resize(layers_[k].out, x.cols());
       const auto layer = [&](const auto& input) {
         if (k < num_layers() - 1) {
-          LinearReluForward(weights(k), bias(k), input, out);
+          LinearReluForward(WeightsView(k), BiasView(k), input, out);
         } else {
-          LinearForward(weights(k), bias(k), input, out);
+          LinearForward(WeightsView(k), BiasView(k), input, out);
           ActivateOutput(out);
         }
       };
@@ -134,6 +173,51 @@ class BasicMlp {
       } else {
         layer(*in);
       }
+      in = &out;
+    }
+  }
+
+  // Packs this network's weights into packed unless it already holds this
+  // version of them. Layers of fewer than 16 outputs (an output layer) stay
+  // fp32, as in Infer. Reuses packed's storage: no allocation after the first.
+  void PackBf16(Bf16Weights* packed) const {
+    if (packed->version == version_ && packed->version != 0) return;
+    packed->layers.resize(layers_.size());
+    for (int k = 0; k < num_layers(); ++k) {
+      if (layers_[k].out >= kBlockedMinRows) {
+        PackBf16Matrix({parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in, layers_[k].out, false},
+                       &packed->layers[k]);
+      } else {
+        packed->layers[k].rows = 0;
+      }
+    }
+    packed->version = version_;
+  }
+
+  // Infer for one column x [input, 1], each packed layer's product from
+  // packed (which PackBf16 must have filled from this version), the others
+  // as in Infer.
+  void InferBf16(const Bf16Weights& packed, const MatrixS& x, MatrixS& y, MatrixS& scratch_a,
+                 MatrixS& scratch_b) const {
+    if (packed.version != version_ || x.cols() != 1) {
+      throw std::invalid_argument("InferBf16: weights packed from another version, or more than one column");
+    }
+    const MatrixS* in = &x;
+    for (int k = 0; k < num_layers(); ++k) {
+      MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
+      out.resize(layers_[k].out, 1);
+      const bool hidden = k < num_layers() - 1;
+      if (packed.layers[k].rows > 0) {
+        Epilogue epilogue;
+        epilogue.bias = bias(k).data();
+        epilogue.relu = hidden;
+        Bf16MatrixVector(packed.layers[k], in->data(), out.data(), epilogue);
+      } else if (hidden) {
+        LinearReluForward(weights(k), bias(k), *in, out);
+      } else {
+        LinearForward(weights(k), bias(k), *in, out);
+      }
+      if (!hidden) ActivateOutput(out);
       in = &out;
     }
   }
@@ -157,13 +241,13 @@ class BasicMlp {
         LinearBackwardParams(deltas_[k], activations_[k], weight_gradients(k), bias_gradients(k));
       }
       if (k == 0) {
-        if (d_input != nullptr) LinearBackwardInput(weights(0), deltas_[0], *d_input);
+        if (d_input != nullptr) LinearBackwardInput(WeightsView(0), deltas_[0], *d_input);
         break;
       }
       MatrixS& below = deltas_[k - 1];
       below.resize(layers_[k].in, deltas_[k].cols());
       // Layer k's input is layer k - 1's ReLU output.
-      LinearBackwardInputRelu(weights(k), deltas_[k], activations_[k], below);
+      LinearBackwardInputRelu(WeightsView(k), deltas_[k], activations_[k], below);
     }
   }
 
@@ -175,6 +259,10 @@ class BasicMlp {
   };
 
   Eigen::Index WeightCount(int k) const { return static_cast<Eigen::Index>(layers_[k].in) * layers_[k].out; }
+  // weights(k) and bias(k) for the passes themselves, which change nothing
+  // (Forward, Infer) or only the gradients (Backward): no new version.
+  MatrixMap WeightsView(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
+  VectorMap BiasView(int k) { return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
 
   void ActivateOutput(MatrixS& out) const {
     if (shape_.output_activation == OutputActivation::kSoftmax) {
@@ -193,6 +281,7 @@ class BasicMlp {
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
   std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
   std::vector<uint8_t> output_allowed_;  // SetOutputMask's; empty: all allowed.
+  uint64_t version_ = NextParameterVersion();
 };
 
 using Mlp = BasicMlp<float>;
