@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include "imbue/nn/fused_step.h"
+
 namespace imbue {
 namespace {
 
@@ -226,10 +228,12 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
   agent.critic.ZeroGradients();
   stat.critic_loss = CriticTdLoss(agent.critic, critic_input_, w.td_target, w.loss);
   guard(std::isfinite(stat.critic_loss), "critic loss");
-  guard(nn::AllFinite(agent.critic.gradients()), "critic gradient");
-  nn::ClipGradientNorm(agent.critic.gradients(), config_.gradient_clip);
-  agent.critic_optimizer.Step(agent.critic.parameters(), agent.critic.gradients());
-  guard(nn::AllFinite(agent.critic.parameters()), "critic parameters");
+  // The critic's soft target update comes with its step: the actor step
+  // below reads the critic, never its target.
+  const nn::StepChecks critic_step =
+      nn::StepAndSoftUpdate(agent.critic, agent.critic_optimizer, config_.gradient_clip, tau, agent.target_critic);
+  guard(critic_step.gradients_finite, "critic gradient");
+  guard(critic_step.parameters_finite, "critic parameters");
 
   // Eq. (multi_agent): minimize -Q_i(o, a_1, .., mu_i(o_i), .., a_N) + lambda_i R(mu_i).
   agent.actor.ZeroGradients();
@@ -242,13 +246,10 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
   stat.actor_loss = actor_loss.total;
   stat.regularizer_loss = actor_loss.penalty;
   guard(std::isfinite(actor_loss.total), "actor loss");
-  guard(nn::AllFinite(agent.actor.gradients()), "actor gradient");
-  nn::ClipGradientNorm(agent.actor.gradients(), config_.gradient_clip);
-  agent.actor_optimizer.Step(agent.actor.parameters(), agent.actor.gradients());
-  guard(nn::AllFinite(agent.actor.parameters()), "actor parameters");
-
-  nn::SoftUpdate(agent.actor, tau, agent.target_actor);
-  nn::SoftUpdate(agent.critic, tau, agent.target_critic);
+  const nn::StepChecks actor_step =
+      nn::StepAndSoftUpdate(agent.actor, agent.actor_optimizer, config_.gradient_clip, tau, agent.target_actor);
+  guard(actor_step.gradients_finite, "actor gradient");
+  guard(actor_step.parameters_finite, "actor parameters");
 }
 
 namespace {

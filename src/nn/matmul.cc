@@ -160,27 +160,33 @@ void TransposeInto(Source source, Index count, Index depth, float* target, Index
   }
 }
 
+Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
+
 // Rows [row0, row0 + rows) x depth [k0, k0 + depth) of op(A), as panels of
 // kTileRows rows: panel p holds depth steps of kTileRows consecutive rows,
 // zero past the last row, so the kernel needs no row test inside its loop.
 void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, float* out) {
+  if (!a.transposed) {
+    // A depth step of the block is one contiguous run of a column, read whole
+    // and dealt to the panels 16 rows at a time: a panel at a time would read
+    // each column in short runs at a stride, which the prefetcher follows badly
+    // PACKING_MEASURE.
+    for (Index k = 0; k < depth; ++k) {
+      const float* source = a.data + row0 + (k0 + k) * a.outer_stride;
+      for (Index r = 0; r < RoundUp(rows, kTileRows); r += 16) {
+        float* panel = out + (r / kTileRows) * kTileRows * depth;
+        _mm512_storeu_ps(panel + k * kTileRows + r % kTileRows, _mm512_maskz_loadu_ps(RowMask(rows - r), source + r));
+      }
+    }
+    return;
+  }
   for (Index p = 0; p < rows; p += kTileRows) {
     const Index valid = std::min(kTileRows, rows - p);
     float* panel = out + p * depth;
-    if (!a.transposed) {
-      // Each depth step is a contiguous run of a column.
-      const __mmask16 upper = RowMask(valid), lower = RowMask(valid - 16);
-      for (Index k = 0; k < depth; ++k) {
-        const float* source = a.data + (row0 + p) + (k0 + k) * a.outer_stride;
-        _mm512_storeu_ps(panel + k * kTileRows, _mm512_maskz_loadu_ps(upper, source));
-        _mm512_storeu_ps(panel + k * kTileRows + 16, _mm512_maskz_loadu_ps(lower, source + 16));
-      }
-    } else {
-      // Row r of op(A) is column r of the stored matrix: contiguous in depth.
-      for (Index half = 0; half < kTileRows; half += 16) {
-        const auto column = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
-        TransposeInto(column, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
-      }
+    // Row r of op(A) is column r of the stored matrix: contiguous in depth.
+    for (Index half = 0; half < kTileRows; half += 16) {
+      const auto column = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
+      TransposeInto(column, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
     }
   }
 }
@@ -272,8 +278,6 @@ PackBuffers& ThreadPackBuffers() {
   thread_local PackBuffers buffers;
   return buffers;
 }
-
-Index RoundUp(Index value, Index multiple) { return (value + multiple - 1) / multiple * multiple; }
 
 // y[16 kVectors rows] (+)= A[those rows, depth] x, A plain with column
 // stride lda; the last vector's rows are masked. One FMA per vector and depth
@@ -376,20 +380,10 @@ void MatrixVector(const float* a, Index lda, Index m, Index depth, const float* 
 
 void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
                    const Epilogue& epilogue) {
+  if (simd::ProductWithoutDepth("BlockedMatmul", a, b, c, ldc, accumulate, epilogue)) return;
   const Index m = a.op_rows();
   const Index n = b.op_cols();
   const Index depth = a.op_cols();
-  if (b.op_rows() != depth || ldc < m) {
-    throw std::invalid_argument("BlockedMatmul: operand shapes do not match");
-  }
-  if (m == 0 || n == 0) return;
-  if (depth == 0) {
-    if (!accumulate) {
-      for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
-    }
-    if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, n);
-    return;
-  }
   if (n == 1 && !a.transposed && !b.transposed) {
     MatrixVector(a.data, a.outer_stride, m, depth, b.data, c, accumulate);
     if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, 1);

@@ -82,25 +82,31 @@ void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target
 // last row and, for an odd depth, in the last pair's high halves.
 void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out) {
   const Index pairs = Pairs(depth);
+  if (!a.transposed) {
+    // A depth step is a contiguous run of a column: two columns' runs, read
+    // whole, are paired and dealt to the panels 16 rows at a time (as the
+    // fp32 kernel's PackLhs, for the prefetcher's sake).
+    for (Index q = 0; q < pairs; ++q) {
+      const float* even_column = a.data + row0 + (k0 + 2 * q) * a.outer_stride;
+      const bool has_odd = 2 * q + 1 < depth;
+      for (Index r = 0; r < RoundUp(rows, kTileRows); r += 16) {
+        const __mmask16 mask = RowMask(rows - r);
+        const __m512 even = _mm512_maskz_loadu_ps(mask, even_column + r);
+        const __m512 odd =
+            has_odd ? _mm512_maskz_loadu_ps(mask, even_column + a.outer_stride + r) : _mm512_setzero_ps();
+        uint32_t* panel = out + (r / kTileRows) * kTileRows * pairs;
+        _mm512_storeu_si512(panel + q * kTileRows + r % kTileRows, PairWords(even, odd));
+      }
+    }
+    return;
+  }
   for (Index p = 0; p < rows; p += kTileRows) {
     const Index valid = std::min(kTileRows, rows - p);
     uint32_t* panel = out + p * pairs;
     for (Index half = 0; half < kTileRows; half += 16) {
-      if (!a.transposed) {
-        // A depth step is a contiguous run of a column: pair two columns.
-        const __mmask16 mask = RowMask(valid - half);
-        const float* column = a.data + (row0 + p + half) + k0 * a.outer_stride;
-        for (Index q = 0; q < pairs; ++q) {
-          const __m512 even = _mm512_maskz_loadu_ps(mask, column + 2 * q * a.outer_stride);
-          const __m512 odd = 2 * q + 1 < depth ? _mm512_maskz_loadu_ps(mask, column + (2 * q + 1) * a.outer_stride)
-                                               : _mm512_setzero_ps();
-          _mm512_storeu_si512(panel + q * kTileRows + half, PairWords(even, odd));
-        }
-      } else {
-        // Row r of op(A) is column r of the stored matrix: contiguous in depth.
-        const auto row = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
-        PairTransposeInto(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
-      }
+      // Row r of op(A) is column r of the stored matrix: contiguous in depth.
+      const auto row = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
+      PairTransposeInto(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
     }
   }
 }
@@ -288,18 +294,10 @@ void Bf16MatrixVector(const Bf16PackedMatrix& a, const float* x, float* y, const
 
 void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
                 const Epilogue& epilogue) {
+  if (simd::ProductWithoutDepth("Bf16Matmul", a, b, c, ldc, accumulate, epilogue)) return;
   const Index m = a.op_rows();
   const Index n = b.op_cols();
   const Index depth = a.op_cols();
-  if (b.op_rows() != depth || ldc < m) throw std::invalid_argument("Bf16Matmul: operand shapes do not match");
-  if (m == 0 || n == 0) return;
-  if (depth == 0) {
-    if (!accumulate) {
-      for (Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
-    }
-    if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, n);
-    return;
-  }
   PackBuffers& buffers = ThreadPackBuffers();
   const Index block_pairs = Pairs(std::min(kDepthBlock, depth));
   const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * block_pairs;

@@ -5,6 +5,10 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
 #include <Eigen/Core>
 
 #include "imbue/nn/matmul.h"
@@ -61,6 +65,25 @@ inline __m512 FinishEntries(const Epilogue& epilogue, __m512 value, __mmask16 ma
     value = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(output, zero, _CMP_GT_OQ), value);
   }
   return value;
+}
+
+// What both blocked kernels answer before they pack: operands whose shapes do
+// not match (std::invalid_argument, naming the kernel), an empty C, and a zero
+// depth (C = 0, or unchanged when accumulating, then the epilogue). True
+// when that was the whole product.
+inline bool ProductWithoutDepth(const char* kernel, const MatmulOperand& a, const MatmulOperand& b, float* c,
+                                Eigen::Index ldc, bool accumulate, const Epilogue& epilogue) {
+  const Eigen::Index m = a.op_rows(), n = b.op_cols();
+  if (b.op_rows() != a.op_cols() || ldc < m) {
+    throw std::invalid_argument(std::string(kernel) + ": operand shapes do not match");
+  }
+  if (m == 0 || n == 0) return true;
+  if (a.op_cols() > 0) return false;
+  if (!accumulate) {
+    for (Eigen::Index j = 0; j < n; ++j) std::fill(c + j * ldc, c + j * ldc + m, 0.0f);
+  }
+  if (!epilogue.empty()) ApplyEpilogue(epilogue, c, ldc, m, n);
+  return true;
 }
 
 // The epilogue as it applies to the tile of C at (row, col).

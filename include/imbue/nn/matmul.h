@@ -214,25 +214,8 @@ void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate,
       return;
     }
   }
-  if (!epilogue.empty()) {
-    // Eigen's product, then the epilogue's pass: the same operations as the
-    // separate passes. Only plain float storage reaches here with one.
-    if constexpr (detail::kPlainFloatStorage<CT>) {
-      const auto finish = [&] { ApplyEpilogue(epilogue, c.data(), c.outerStride(), c.rows(), c.cols()); };
-      if (op_a == Op::kPlain && op_b == Op::kPlain) {
-        c.noalias() = a * b;
-      } else if (op_a == Op::kPlain) {
-        c.noalias() = a * b.transpose();
-      } else if (op_b == Op::kPlain) {
-        c.noalias() = a.transpose() * b;
-      } else {
-        c.noalias() = a.transpose() * b.transpose();
-      }
-      finish();
-      return;
-    } else {
-      throw std::invalid_argument("Multiply: an epilogue needs a result in plain float storage");
-    }
+  if constexpr (!detail::kPlainFloatStorage<CT>) {
+    if (!epilogue.empty()) throw std::invalid_argument("Multiply: an epilogue needs a result in plain float storage");
   }
   const auto product = [&](const auto& lhs, const auto& rhs) {
     if (accumulate) {
@@ -249,6 +232,11 @@ void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate,
     product(a.transpose(), b);
   } else {
     product(a.transpose(), b.transpose());
+  }
+  // Eigen's product, then the epilogue's pass: the same operations as the
+  // separate passes.
+  if constexpr (detail::kPlainFloatStorage<CT>) {
+    if (!epilogue.empty()) ApplyEpilogue(epilogue, c.data(), c.outerStride(), c.rows(), c.cols());
   }
 }
 
