@@ -81,11 +81,21 @@ using ChooseActions = std::function<void(const MultiAgentEnv& env, std::vector<i
                                          Eigen::MatrixXf& distributions)>;
 
 Characterization Run(const ChooseActions& choose, const std::vector<std::vector<double>>& priors,
-                     const EnvDefinition& env_definition, const EvaluationOptions& options);
+                     const EnvDefinition& env_definition, MultiAgentEnv& env, const EvaluationOptions& options);
+
+// A new environment of the distribution options name.
+std::unique_ptr<MultiAgentEnv> MakeEnv(const EnvDefinition& env_definition, const EvaluationOptions& options) {
+  return options.training_distribution ? env_definition.Make() : env_definition.MakeForEvaluation();
+}
 
 }  // namespace
 
 Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, const EvaluationOptions& options) {
+  return Characterize(maddpg, env_definition, *MakeEnv(env_definition, options), options);
+}
+
+Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, MultiAgentEnv& env,
+                              const EvaluationOptions& options) {
   if (options.policy != PolicyMode::kArgmax && options.policy != PolicyMode::kSample) {
     throw std::invalid_argument("Characterize: a model's policy is argmax or sample");
   }
@@ -100,7 +110,7 @@ Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definitio
       actions[i] = options.policy == PolicyMode::kArgmax ? Argmax(column) : SampleIndex(column, sampler);
     }
   };
-  return Run(choose, priors, env_definition, options);
+  return Run(choose, priors, env_definition, env, options);
 }
 
 StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<double>>& priors,
@@ -115,7 +125,7 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
           distributions.setConstant(m, spec.num_agents, 1.0f / static_cast<float>(m));
           for (int& a : actions) a = static_cast<int>(sampler.UniformInt(static_cast<uint64_t>(m)));
         },
-        priors, env_definition, options);
+        priors, env_definition, *MakeEnv(env_definition, options), options);
   }
   if (options.policy == PolicyMode::kScripted) {
     const ScriptedPolicy scripted = env_definition.MakeScriptedPolicy();
@@ -128,7 +138,7 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
           distributions.setZero(m, spec.num_agents);
           for (int i = 0; i < spec.num_agents; ++i) distributions(actions[i], i) = 1.0f;
         },
-        priors, env_definition, options);
+        priors, env_definition, *MakeEnv(env_definition, options), options);
   }
   return Status::Error(fmt::format("a baseline policy is random or scripted, not {}", PolicyModeName(options.policy)));
 }
@@ -136,13 +146,10 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
 namespace {
 
 Characterization Run(const ChooseActions& choose, const std::vector<std::vector<double>>& priors,
-                     const EnvDefinition& env_definition, const EvaluationOptions& options) {
+                     const EnvDefinition& env_definition, MultiAgentEnv& env, const EvaluationOptions& options) {
   const EnvSpec& spec = env_definition.spec();
   const int n = spec.num_agents;
   const int m = spec.num_actions;
-  std::unique_ptr<MultiAgentEnv> env_owner =
-      options.training_distribution ? env_definition.Make() : env_definition.MakeForEvaluation();
-  MultiAgentEnv& env = *env_owner;
   env.Reset(options.seed);
   AnalysisContext context;
   context.gamma = options.gamma;

@@ -99,6 +99,14 @@ struct EvaluationOptions {
 // Runs options.episodes episodes of env_definition's environment, reseeded
 // from options.seed, with maddpg's policy (options.policy argmax or sample).
 Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, const EvaluationOptions& options);
+// The same on env, an environment of env_definition's that the caller made
+// (Make or MakeForEvaluation: options.training_distribution is not read) and
+// may keep for the next call: one that characterizes again and again (the
+// stopping rule's check) then runs the environment's factory, a Python
+// environment's user code, once. Reset(options.seed) comes first, so the
+// episodes are those of a fresh environment, whatever env ran before.
+Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, MultiAgentEnv& env,
+                              const EvaluationOptions& options);
 // The same for a baseline that needs no model (options.policy random or
 // scripted), measured against the given priors. An error where the
 // environment has no scripted policy.
