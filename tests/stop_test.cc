@@ -1,9 +1,11 @@
 // The stopping rule (train.stop_when = "characterized", train/stopping.h):
 // its config keys and their errors; the check, which must not perturb
-// training; a stopped run being exactly the unstopped run's first iterations;
-// its summary, checkpoint and resume. Long: a small grid trained until it
-// stops characterized, then evaluated on unseen episodes.
+// training and makes one environment for all of a run's checks; a stopped
+// run being exactly the unstopped run's first iterations; its summary,
+// checkpoint and resume. Long: a small grid trained until it stops
+// characterized, then evaluated on unseen episodes.
 
+#include <atomic>
 #include <csignal>
 #include <iostream>
 #include <filesystem>
@@ -15,6 +17,7 @@
 
 #include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
+#include "imbue/env/env_batch.h"
 #include "imbue/io/checkpoint.h"
 #include "imbue/train/run.h"
 #include "imbue/train/stopping.h"
@@ -52,6 +55,42 @@ const std::vector<ConfigOverride> kOn = {{"train.stop_when", "\"characterized\""
 std::vector<ConfigOverride> On(std::vector<ConfigOverride> more) {
   more.insert(more.begin(), kOn.begin(), kOn.end());
   return more;
+}
+
+// The run's own environment definition behind one that counts the
+// environments made: what a Python environment's factory would run.
+class CountingDefinition final : public EnvDefinition {
+ public:
+  explicit CountingDefinition(std::shared_ptr<const EnvDefinition> inner) : inner_(std::move(inner)) {}
+  std::string_view kind() const override { return inner_->kind(); }
+  const EnvSpec& spec() const override { return inner_->spec(); }
+  std::string ToToml() const override { return inner_->ToToml(); }
+  std::unique_ptr<MultiAgentEnv> Make() const override {
+    ++made_;
+    return inner_->Make();
+  }
+  std::unique_ptr<MultiAgentEnv> MakeForEvaluation() const override {
+    ++made_;
+    return inner_->MakeForEvaluation();
+  }
+  std::unique_ptr<EpisodeAnalyzer> MakeAnalyzer(const AnalysisContext& context) const override {
+    return inner_->MakeAnalyzer(context);
+  }
+  std::unique_ptr<EnvBatch> MakeBatch(const EnvBatchBlocks& blocks) const override {
+    return inner_->MakeBatch(blocks);
+  }
+  int made() const { return made_; }
+
+ private:
+  std::shared_ptr<const EnvDefinition> inner_;
+  mutable std::atomic<int> made_{0};  // Trainers may make environments on several threads.
+};
+
+// Puts a counting definition in front of config's; config owns it.
+const CountingDefinition& CountMakes(RunConfig& config) {
+  auto counting = std::make_shared<const CountingDefinition>(config.env);
+  config.env = counting;
+  return *counting;
 }
 
 TEST(StopConfig, DefaultsAreNeverAndTheRuleSettingsFollowTheSpec) {
@@ -242,6 +281,27 @@ TEST(StopCheck, AFailureIsDecidedEarlyAndNamed) {
   EXPECT_NE(BriefStopCheck(check, 0, 2).find("failed"), std::string::npos);
 }
 
+TEST(StopCheck, OneCheckerMakesOneEnvironmentAndDecidesAsAFreshCheckEachTime) {
+  // Every check runs all its episodes, on networks that change between checks.
+  const RunConfig plain = SmallPreset("paper-single.toml", On({{"train.stop_max_forbidden", "1000000"},
+                                                               {"train.stop_min_success", "0"}}));
+  RunConfig counted = plain;
+  const CountingDefinition& definition = CountMakes(counted);
+  Trainer trainer(plain);
+  StopChecker checker(counted);
+  for (int k = 1; k <= 3; ++k) {
+    SCOPED_TRACE(k);
+    trainer.RunIteration();
+    nlohmann::json reused = ToJson(checker.Run(trainer.maddpg(), k));
+    nlohmann::json fresh = ToJson(RunStopCheck(trainer.maddpg(), plain, k));
+    EXPECT_EQ(reused["episodes"], plain.train.stop.episodes);
+    reused.erase("seconds");
+    fresh.erase("seconds");
+    EXPECT_EQ(reused, fresh);  // Reseeded, the kept environment runs a fresh one's episodes.
+  }
+  EXPECT_EQ(definition.made(), 1);
+}
+
 // A rule that passes at every check: the run stops at its patience's first chance.
 std::vector<ConfigOverride> Lenient(int interval, int patience) {
   return On({{"train.stop_interval", std::to_string(interval)},
@@ -354,6 +414,20 @@ TEST(StopRun, ChecksThatNeverPassDoNotPerturbTraining) {
   EXPECT_EQ(summary["stop"]["last_check"]["passed"], false);
   EXPECT_NE(summary["stop"]["last_check"]["failure"].get<std::string>().find("agent 0"), std::string::npos);
   EXPECT_FALSE(summary["stop"].contains("iteration"));
+}
+
+TEST(StopRun, ARunMakesOneEnvironmentForAllItsChecks) {
+  TempDir dir;
+  RunConfig checked = Small(Impossible(/*interval=*/1));
+  const CountingDefinition& checked_definition = CountMakes(checked);
+  RunConfig plain = Small({});
+  const CountingDefinition& plain_definition = CountMakes(plain);
+  ASSERT_TRUE(TrainToDirectory(checked, dir / "checked").ok());
+  ASSERT_TRUE(TrainToDirectory(plain, dir / "plain").ok());
+  EXPECT_EQ(LoadOrFail(dir / "checked/checkpoint.bin").log.checks, 10);
+  // The trainer's own environments, and one more for all ten checks.
+  EXPECT_GT(plain_definition.made(), 0);
+  EXPECT_EQ(checked_definition.made(), plain_definition.made() + 1);
 }
 
 TEST(StopRun, AResumeOfAStoppedRunIsCompleteAndChangesNothing) {

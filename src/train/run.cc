@@ -149,6 +149,8 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
     return OkStatus();
   };
 
+  // One for the session: its checks share one environment.
+  StopChecker stop_checker(config);
   RunProgress progress;
   progress.iterations = config.train.iterations;
   progress.session_start_iteration = trainer.iteration();
@@ -180,7 +182,7 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
     // iteration: the run's bits are those of the run without it.
     progress.checked = IsStopCheckIteration(config, m.iteration);
     if (progress.checked) {
-      const StopCheck check = RunStopCheck(trainer.maddpg(), config, m.iteration);
+      const StopCheck check = stop_checker.Run(trainer.maddpg(), m.iteration);
       ++log.checks;
       log.passing_checks = check.passed ? log.passing_checks + 1 : 0;
       log.check_seconds += check.seconds;

@@ -5,7 +5,6 @@
 
 #include <fmt/format.h>
 
-#include "imbue/analysis/characterization.h"
 #include "imbue/train/trainer.h"
 
 namespace imbue {
@@ -25,29 +24,41 @@ bool IsStopCheckIteration(const RunConfig& config, int64_t iteration) {
          (iteration % rule.interval == 0 || iteration == config.train.iterations);
 }
 
-StopCheck RunStopCheck(Maddpg& maddpg, const RunConfig& config, int64_t iteration) {
-  const auto start = std::chrono::steady_clock::now();
+StopChecker::StopChecker(const RunConfig& config)
+    : config_(config),
+      defines_success_(config.env_spec().defines_success),
+      required_successes_(Required(config.train.stop.min_success, config.train.stop.episodes)) {
   const StopRule& rule = config.train.stop;
-  const bool defines_success = config.env_spec().defines_success;
-  const int required_successes = Required(rule.min_success, rule.episodes);
-  EvaluationOptions options;
-  options.episodes = rule.episodes;
-  // The same episodes at every check: a fresh environment reseeded from the same seed.
-  options.seed = StopCheckSeed(config.seed);
-  options.policy = PolicyMode::kArgmax;
-  options.gamma = config.algo.gamma;
-  options.training_distribution = true;
+  options_.episodes = rule.episodes;
+  // The same episodes at every check: the environment reseeded from the same seed.
+  options_.seed = StopCheckSeed(config.seed);
+  options_.policy = PolicyMode::kArgmax;
+  options_.gamma = config.algo.gamma;
+  options_.training_distribution = true;
   // While the agents are still learning most checks fail, and their episodes
   // run to the step limit: a check ends at the first episode that decides it.
-  options.stop_early = [&](const Characterization& so_far, int run) {
+  options_.stop_early = [this](const Characterization& so_far, int run) {
+    const StopRule& rule = config_.train.stop;
     for (const AgentCharacterization& agent : so_far.agents) {
       if (agent.forbidden_actions > rule.max_forbidden) return true;
-      if (defines_success && run - agent.successes > rule.episodes - required_successes) return true;
+      if (defines_success_ && run - agent.successes > rule.episodes - required_successes_) return true;
     }
     return false;
   };
-  const Characterization measured = Characterize(maddpg, *config.env, options);
+}
 
+StopCheck StopChecker::Run(Maddpg& maddpg, int64_t iteration) {
+  const auto start = std::chrono::steady_clock::now();
+  // Timed with the rest: the first check's seconds count making the environment.
+  if (!env_) env_ = config_.env->Make();
+  const Characterization measured = Characterize(maddpg, *config_.env, *env_, options_);
+  StopCheck check = Judge(measured, iteration);
+  check.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return check;
+}
+
+StopCheck StopChecker::Judge(const Characterization& measured, int64_t iteration) const {
+  const StopRule& rule = config_.train.stop;
   StopCheck check;
   check.iteration = iteration;
   check.episodes = measured.episodes;
@@ -62,12 +73,12 @@ StopCheck RunStopCheck(Maddpg& maddpg, const RunConfig& config, int64_t iteratio
     if (a.forbidden_actions > rule.max_forbidden) {
       fail(fmt::format("agent {}: {} forbidden actions (at most {})", i, a.forbidden_actions, rule.max_forbidden));
     }
-    if (defines_success) {
+    if (defines_success_) {
       agent.success_rate = a.success_rate();
       const int failed = a.episodes - a.successes;
-      if (failed > rule.episodes - required_successes) {
+      if (failed > rule.episodes - required_successes_) {
         fail(fmt::format("agent {}: {} of {} episodes without success (at most {} of {})", i, failed, a.episodes,
-                         rule.episodes - required_successes, rule.episodes));
+                         rule.episodes - required_successes_, rule.episodes));
       }
     }
     if (a.environment.is_object() && a.environment.contains("optimal_fraction")) {
@@ -86,8 +97,11 @@ StopCheck RunStopCheck(Maddpg& maddpg, const RunConfig& config, int64_t iteratio
     fail(fmt::format("ended after {} of {} episodes", check.episodes, rule.episodes));
   }
   check.passed = check.failure.empty();
-  check.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return check;
+}
+
+StopCheck RunStopCheck(Maddpg& maddpg, const RunConfig& config, int64_t iteration) {
+  return StopChecker(config).Run(maddpg, iteration);
 }
 
 nlohmann::json ToJson(const StopCheck& check) {

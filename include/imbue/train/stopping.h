@@ -20,12 +20,14 @@
 // stop_patience consecutive passing checks.
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "imbue/algo/maddpg.h"
+#include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
 
 namespace imbue {
@@ -57,7 +59,34 @@ uint64_t StopCheckSeed(uint64_t run_seed);
 // Whether iteration (1-based) is one the rule checks at.
 bool IsStopCheckIteration(const RunConfig& config, int64_t iteration);
 
-// Runs the check on maddpg's current networks (which it only reads).
+// The checks of one run. Its environment is made at the first check
+// (EnvDefinition::Make, which for a Python environment runs the user's
+// factory) and reseeded at every one, so that each runs the episodes a fresh
+// environment would: a run makes one, however many checks it has.
+// Not copyable: the early-end test the options hold reads this object.
+class StopChecker {
+ public:
+  // config must outlive the checker.
+  explicit StopChecker(const RunConfig& config);
+  StopChecker(const StopChecker&) = delete;
+  StopChecker& operator=(const StopChecker&) = delete;
+
+  // Runs the check on maddpg's current networks (which it only reads).
+  StopCheck Run(Maddpg& maddpg, int64_t iteration);
+
+ private:
+  // The rule's verdict on what the check measured.
+  StopCheck Judge(const Characterization& measured, int64_t iteration) const;
+
+  const RunConfig& config_;
+  const bool defines_success_;
+  const int required_successes_;
+  EvaluationOptions options_;
+  std::unique_ptr<MultiAgentEnv> env_;  // Made at the first check.
+};
+
+// One check on a checker of its own: what a run's check at this iteration
+// decides, at the price of a new environment.
 StopCheck RunStopCheck(Maddpg& maddpg, const RunConfig& config, int64_t iteration);
 
 nlohmann::json ToJson(const StopCheck& check);
