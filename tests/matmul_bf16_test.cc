@@ -5,52 +5,24 @@
 // bound's sharpness (the kernel does round to bf16); and nn::Multiply's
 // dispatch by product role.
 
-#include <cmath>
 #include <cstring>
-#include <limits>
-#include <string>
 #include <thread>
-#include <tuple>
 
 #include <gtest/gtest.h>
 
-#include "imbue/core/rng.h"
 #include "imbue/nn/matmul.h"
+#include "matmul_test_support.h"
 
 namespace imbue::nn {
 namespace {
 
 using Eigen::Index;
-using Eigen::MatrixXd;
 using Eigen::MatrixXf;
 
-class KernelGuard {
- public:
-  KernelGuard() : kernel_(CurrentMatmulKernel()), roles_(CurrentBf16Roles()) {}
-  ~KernelGuard() {
-    SetMatmulKernel(kernel_);
-    SetBf16Roles(roles_);
-  }
-
- private:
-  MatmulKernel kernel_;
-  ProductRoles roles_;
-};
-
-MatrixXf RandomMatrix(Index rows, Index cols, uint64_t seed) {
-  Rng rng(seed);
-  MatrixXf m(rows, cols);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
-  return m;
-}
-
-MatrixXd Op(const MatrixXf& m, bool transposed) {
-  return transposed ? MatrixXd(m.cast<double>().transpose()) : MatrixXd(m.cast<double>());
-}
-
-MatmulOperand OperandOf(const MatrixXf& storage, Index rows, Index cols, bool transposed) {
-  return {storage.data(), rows, cols, storage.rows(), transposed};
-}
+using testing::ErrorBound;
+using testing::KernelGuard;
+using testing::OperandOf;
+using testing::RandomMatrix;
 
 // bf16 keeps 8 significant bits: rounding to nearest moves a value by at most
 // u = 2^-8 of itself, so a product of two rounded operands is within
@@ -59,80 +31,27 @@ MatmulOperand OperandOf(const MatrixXf& storage, Index rows, Index cols, bool tr
 // roundoff as any fp32 summation (Higham, section 3.1).
 constexpr double kBf16UnitRoundoff = 1.0 / 256;
 
-double Fp32Gamma(Index terms) {
-  const double u = std::numeric_limits<float>::epsilon() / 2;
-  return (terms + 2) * u / (1 - (terms + 2) * u);
-}
-
 double Bf16Bound(Index depth) {
   const double rounding = 2 * kBf16UnitRoundoff + kBf16UnitRoundoff * kBf16UnitRoundoff;
-  return rounding + Fp32Gamma(depth) * (1 + rounding);
+  return rounding + testing::Fp32Gamma(depth) * (1 + rounding);
 }
 
-struct ErrorReport {
-  int failures = 0;
-  double largest_relative = 0;  // max |error| / magnitude, over entries with magnitude > 0
+const ErrorBound kBf16Bound = [](Index depth, bool accumulate, double products, double c0) {
+  // The add into an accumulated C rounds once more in fp32.
+  return Bf16Bound(depth) * products + (accumulate ? testing::Fp32Gamma(1) * (products + c0) : 0.0);
 };
-
-// Checks c against op(a) op(b) (+ c0) entry by entry with the bound above.
-ErrorReport CheckProduct(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb, const MatrixXf& c0, bool accumulate,
-                         const float* c, Index ldc, const std::string& what) {
-  const MatrixXd lhs = Op(a, ta), rhs = Op(b, tb);
-  const MatrixXd products = lhs.cwiseAbs() * rhs.cwiseAbs();
-  MatrixXd exact = lhs * rhs;
-  if (accumulate) exact += c0.cast<double>();
-  const double bound = Bf16Bound(lhs.cols());
-  ErrorReport report;
-  for (Index j = 0; j < exact.cols(); ++j) {
-    for (Index i = 0; i < exact.rows(); ++i) {
-      const double error = std::abs(c[i + j * ldc] - exact(i, j));
-      // The add into an accumulated C rounds once more in fp32.
-      const double allowed = bound * products(i, j) +
-                             (accumulate ? Fp32Gamma(1) * (products(i, j) + std::abs(c0(i, j))) : 0.0) + 1e-30;
-      if (products(i, j) > 0) report.largest_relative = std::max(report.largest_relative, error / products(i, j));
-      if (error > allowed && ++report.failures <= 3) {
-        ADD_FAILURE() << what << ": C(" << i << ", " << j << ") = " << c[i + j * ldc] << ", exact " << exact(i, j)
-                      << ", bound " << allowed;
-      }
-    }
-  }
-  EXPECT_EQ(report.failures, 0) << what;
-  return report;
-}
 
 TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
   if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
   // Sizes kept small where they do not cross an edge: the suite runs under the sanitizers too.
-  const Index row_counts[] = {1, 15, 16, 17, 33, 129};
-  const Index col_counts[] = {1, 11, 12, 13, 40};
-  const Index depths[] = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1030};
-  uint64_t seed = 1;
-  double largest_relative = 0;
-  for (Index m : row_counts) {
-    for (Index n : col_counts) {
-      for (Index k : depths) {
-        for (int form = 0; form < 4; ++form) {
-          const bool ta = form & 1, tb = form & 2;
-          const bool accumulate = (m + n + k + form) % 2 == 0;
-          // Inside larger matrices, so that a kernel assuming packed storage reads the wrong entries.
-          const MatrixXf a_store = RandomMatrix((ta ? k : m) + 3, ta ? m : k, ++seed);
-          const MatrixXf b_store = RandomMatrix((tb ? n : k) + 5, tb ? k : n, ++seed);
-          const MatrixXf a = a_store.topRows(ta ? k : m), b = b_store.topRows(tb ? n : k);
-          const Index ldc = m + 7;
-          MatrixXf c_store = RandomMatrix(ldc, n + 1, ++seed);
-          const MatrixXf before = c_store;
-          const MatrixXf c0 = c_store.topLeftCorner(m, n);
-          Bf16Matmul(OperandOf(a_store, a.rows(), a.cols(), ta), OperandOf(b_store, b.rows(), b.cols(), tb),
-                     c_store.data(), ldc, accumulate);
-          const std::string what = ::testing::PrintToString(std::make_tuple(m, n, k, ta, tb, accumulate));
-          const ErrorReport report = CheckProduct(a, ta, b, tb, c0, accumulate, c_store.data(), ldc, what);
-          largest_relative = std::max(largest_relative, report.largest_relative);
-          EXPECT_EQ(c_store.bottomRows(ldc - m), before.bottomRows(ldc - m)) << what;
-          EXPECT_EQ(c_store.col(n), before.col(n)) << what;
-        }
-      }
-    }
-  }
+  const testing::TileEdges edges = {.rows = {1, 15, 16, 17, 33, 129},
+                                    .cols = {1, 11, 12, 13, 40},
+                                    .depths = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1030}};
+  const double largest_relative = testing::ExpectExactAtEveryTileEdge(
+      [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+        Bf16Matmul(a, b, c, ldc, accumulate);
+      },
+      kBf16Bound, edges);
   // The bound is sharp to within a small factor, and far above fp32's: the
   // kernel really rounds its operands to bf16 (an fp32 kernel would pass the
   // check above too, and fail this one).

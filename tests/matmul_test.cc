@@ -6,111 +6,47 @@
 
 #include "imbue/nn/matmul.h"
 
-#include <cmath>
 #include <cstring>
-#include <limits>
+#include <string>
 #include <thread>
 #include <tuple>
 
 #include <gtest/gtest.h>
 
-#include "imbue/core/rng.h"
+#include "matmul_test_support.h"
 
 namespace imbue::nn {
 namespace {
 
 using Eigen::Index;
-using Eigen::MatrixXd;
 using Eigen::MatrixXf;
 
-// Restores the calling thread's kernel after a test that changes it.
-class KernelGuard {
- public:
-  KernelGuard() : previous_(CurrentMatmulKernel()) {}
-  ~KernelGuard() { SetMatmulKernel(previous_); }
+using testing::ErrorBound;
+using testing::KernelGuard;
+using testing::OperandOf;
+using testing::RandomMatrix;
 
- private:
-  MatmulKernel previous_;
+// Any fp32 summation's bound (testing::Fp32Gamma), over the products and the accumulated C.
+const ErrorBound kFp32Bound = [](Index depth, bool, double products, double c0) {
+  return testing::Fp32Gamma(depth) * (products + c0);
 };
 
-MatrixXf RandomMatrix(Index rows, Index cols, uint64_t seed) {
-  Rng rng(seed);
-  MatrixXf m(rows, cols);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
-  return m;
-}
-
-MatrixXd Op(const MatrixXf& m, bool transposed) {
-  return transposed ? MatrixXd(m.cast<double>().transpose()) : MatrixXd(m.cast<double>());
-}
-
-// Every floating-point summation of k products, in any order, with or without
-// FMA, is within gamma(k + 1) * sum |a_i b_i| of the exact sum (Higham,
-// Accuracy and Stability of Numerical Algorithms, section 3.1); one more term
-// covers the add into an accumulated C.
-double Gamma(Index terms) {
-  const double u = std::numeric_limits<float>::epsilon() / 2;
-  return (terms + 2) * u / (1 - (terms + 2) * u);
-}
-
-// Checks c against op(a) op(b) (+ c0 when accumulating), entry by entry, with
-// the rigorous bound above; an indexing mistake is off by O(1).
+// c against op(a) op(b) (+ c0) within that bound.
 void ExpectProductNear(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb, const MatrixXf& c0, bool accumulate,
                        const float* c, Index ldc, const std::string& what) {
-  const MatrixXd lhs = Op(a, ta), rhs = Op(b, tb);
-  const MatrixXd exact = lhs * rhs + (accumulate ? MatrixXd(c0.cast<double>()) : MatrixXd::Zero(lhs.rows(), rhs.cols()));
-  const MatrixXd magnitude = lhs.cwiseAbs() * rhs.cwiseAbs() +
-                             (accumulate ? MatrixXd(c0.cast<double>().cwiseAbs()) : MatrixXd::Zero(lhs.rows(), rhs.cols()));
-  const double gamma = Gamma(lhs.cols());
-  int failures = 0;
-  for (Index j = 0; j < exact.cols(); ++j) {
-    for (Index i = 0; i < exact.rows(); ++i) {
-      const double error = std::abs(c[i + j * ldc] - exact(i, j));
-      if (error > gamma * magnitude(i, j) + 1e-30 && ++failures <= 3) {
-        ADD_FAILURE() << what << ": C(" << i << ", " << j << ") = " << c[i + j * ldc] << ", exact " << exact(i, j)
-                      << ", bound " << gamma * magnitude(i, j);
-      }
-    }
-  }
-  EXPECT_EQ(failures, 0) << what;
-}
-
-MatmulOperand OperandOf(const MatrixXf& storage, Index rows, Index cols, bool transposed) {
-  return {storage.data(), rows, cols, storage.rows(), transposed};
+  testing::ExpectProductWithin(kFp32Bound, a, ta, b, tb, c0, accumulate, c, ldc, what);
 }
 
 TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
   if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
-  const Index row_counts[] = {1, 15, 16, 17, 31, 32, 33, 129, 200};
-  const Index col_counts[] = {1, 11, 12, 13, 25, 256};
-  const Index depths[] = {1, 17, 255, 256, 257, 700};
-  uint64_t seed = 1;
-  for (Index m : row_counts) {
-    for (Index n : col_counts) {
-      for (Index k : depths) {
-        for (int form = 0; form < 4; ++form) {
-          const bool ta = form & 1, tb = form & 2;
-          const bool accumulate = (m + n + k + form) % 2 == 0;
-          // Stored inside larger matrices (outer stride above the rows), so a
-          // kernel that assumes packed storage reads the wrong entries.
-          const MatrixXf a_store = RandomMatrix((ta ? k : m) + 3, ta ? m : k, ++seed);
-          const MatrixXf b_store = RandomMatrix((tb ? n : k) + 5, tb ? k : n, ++seed);
-          const MatrixXf a = a_store.topRows(ta ? k : m), b = b_store.topRows(tb ? n : k);
-          const Index ldc = m + 7;
-          MatrixXf c_store = RandomMatrix(ldc, n + 1, ++seed);
-          const MatrixXf before = c_store;
-          const MatrixXf c0 = c_store.topLeftCorner(m, n);
-          BlockedMatmul(OperandOf(a_store, a.rows(), a.cols(), ta), OperandOf(b_store, b.rows(), b.cols(), tb),
-                        c_store.data(), ldc, accumulate);
-          const std::string what = ::testing::PrintToString(std::make_tuple(m, n, k, ta, tb, accumulate));
-          ExpectProductNear(a, ta, b, tb, c0, accumulate, c_store.data(), ldc, what);
-          // Nothing outside C [m, n] is touched: not the rows below it, not the column after.
-          EXPECT_EQ(c_store.bottomRows(ldc - m), before.bottomRows(ldc - m)) << what;
-          EXPECT_EQ(c_store.col(n), before.col(n)) << what;
-        }
-      }
-    }
-  }
+  const testing::TileEdges edges = {.rows = {1, 15, 16, 17, 31, 32, 33, 129, 200},
+                                    .cols = {1, 11, 12, 13, 25, 256},
+                                    .depths = {1, 17, 255, 256, 257, 700}};
+  testing::ExpectExactAtEveryTileEdge(
+      [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+        BlockedMatmul(a, b, c, ldc, accumulate);
+      },
+      kFp32Bound, edges);
 }
 
 TEST(BlockedMatmul, MatrixVectorPathAtEveryChunking) {
