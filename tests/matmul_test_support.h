@@ -70,7 +70,10 @@ using ErrorBound = std::function<double(Eigen::Index depth, bool accumulate, dou
 
 struct ErrorReport {
   int failures = 0;
-  double largest_relative = 0;  // max |error| / products, over entries with products > 0
+  // max |error| / (products + |C0|), over entries where that is > 0: the
+  // magnitude every fp32 summation's error scales with, so that an fp32
+  // kernel's stays near fp32's unit roundoff even where C0 dwarfs a product.
+  double largest_relative = 0;
 };
 
 // Checks c (column-major, leading dimension ldc) against op(a) op(b) (+ c0
@@ -87,9 +90,10 @@ inline ErrorReport ExpectProductWithin(const ErrorBound& bound, const Eigen::Mat
   for (Eigen::Index j = 0; j < exact.cols(); ++j) {
     for (Eigen::Index i = 0; i < exact.rows(); ++i) {
       const double error = std::abs(c[i + j * ldc] - exact(i, j));
-      const double allowed = bound(lhs.cols(), accumulate, products(i, j), accumulate ? std::abs(c0(i, j)) : 0.0) +
-                             1e-30;
-      if (products(i, j) > 0) report.largest_relative = std::max(report.largest_relative, error / products(i, j));
+      const double accumulated = accumulate ? std::abs(c0(i, j)) : 0.0;
+      const double allowed = bound(lhs.cols(), accumulate, products(i, j), accumulated) + 1e-30;
+      const double magnitude = products(i, j) + accumulated;
+      if (magnitude > 0) report.largest_relative = std::max(report.largest_relative, error / magnitude);
       if (error > allowed && ++report.failures <= 3) {
         ADD_FAILURE() << what << ": C(" << i << ", " << j << ") = " << c[i + j * ldc] << ", exact " << exact(i, j)
                       << ", bound " << allowed;
@@ -113,8 +117,8 @@ struct TileEdges {
 // kernel against the exact product within bound at every (rows, cols, depth)
 // of edges, in all four transpose forms, assigning or accumulating by turns,
 // with A, B and C inside larger storage; and nothing outside C written.
-// Returns the largest error relative to sum |a b| over the sweep, which tells
-// how sharp bound is.
+// Returns the largest relative error over the sweep (ErrorReport), which
+// tells how sharp bound is.
 inline double ExpectExactAtEveryTileEdge(const MatmulFunction& kernel, const ErrorBound& bound,
                                          const TileEdges& edges) {
   using Eigen::Index;
