@@ -6,7 +6,6 @@
 // where the role is named.
 
 #include <cmath>
-#include <limits>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -15,6 +14,7 @@
 #include "imbue/core/rng.h"
 #include "imbue/nn/matmul.h"
 #include "imbue/nn/mlp.h"
+#include "matmul_test_support.h"
 
 namespace imbue {
 namespace {
@@ -22,22 +22,7 @@ namespace {
 using Eigen::Index;
 using Eigen::MatrixXf;
 
-MatrixXf RandomMatrix(Index rows, Index cols, uint64_t seed) {
-  Rng rng(seed);
-  MatrixXf m(rows, cols);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(2.0 * rng.Uniform() - 1.0);
-  return m;
-}
-
-// As for the bf16 kernel: each operand rounds by at most u = 2^-8 of itself,
-// so each product is within (2u + u^2) |a b|; the fp32 sum of k exact
-// products adds gamma(k + 2) (Higham, section 3.1).
-double Bf16MatrixVectorBound(Index depth) {
-  const double u = 1.0 / 256;
-  const double fp32_u = std::numeric_limits<float>::epsilon() / 2;
-  const double gamma = (depth + 2) * fp32_u / (1 - (depth + 2) * fp32_u);
-  return (2 * u + u * u) * (1 + gamma) + gamma;
-}
+using testing::RandomMatrix;
 
 TEST(Bf16MatrixVector, MatchesTheExactProductWithinBf16sBoundAtEveryPanelEdge) {
   if (!nn::Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
@@ -60,7 +45,7 @@ TEST(Bf16MatrixVector, MatchesTheExactProductWithinBf16sBoundAtEveryPanelEdge) {
       for (Index i = 0; i < rows; ++i) {
         const double error = std::abs(y(i) - exact(i));
         if (magnitude(i) > 0) largest_relative = std::max(largest_relative, error / magnitude(i));
-        if (error > Bf16MatrixVectorBound(depth) * magnitude(i) + 1e-30 && ++failures <= 3) {
+        if (error > testing::Bf16Bound(depth) * magnitude(i) + 1e-30 && ++failures <= 3) {
           ADD_FAILURE() << rows << " x " << depth << ": y(" << i << ") = " << y(i) << ", exact " << exact(i);
         }
       }
@@ -68,7 +53,7 @@ TEST(Bf16MatrixVector, MatchesTheExactProductWithinBf16sBoundAtEveryPanelEdge) {
     }
   }
   // It does round to bf16: an fp32 product would be 2^6 times closer.
-  EXPECT_GE(largest_relative, 0.25 / 256);
+  EXPECT_GE(largest_relative, 0.25 * testing::kBf16UnitRoundoff);
 }
 
 TEST(Bf16MatrixVector, AppliesTheBiasAndReluAsItStores) {

@@ -24,21 +24,9 @@ using testing::KernelGuard;
 using testing::OperandOf;
 using testing::RandomMatrix;
 
-// bf16 keeps 8 significant bits: rounding to nearest moves a value by at most
-// u = 2^-8 of itself, so a product of two rounded operands is within
-// (2u + u^2) |a b| of the exact one. vdpbf16ps then sums the (exactly
-// representable) products in fp32, within gamma(k + 2) of fp32's unit
-// roundoff as any fp32 summation (Higham, section 3.1).
-constexpr double kBf16UnitRoundoff = 1.0 / 256;
-
-double Bf16Bound(Index depth) {
-  const double rounding = 2 * kBf16UnitRoundoff + kBf16UnitRoundoff * kBf16UnitRoundoff;
-  return rounding + testing::Fp32Gamma(depth) * (1 + rounding);
-}
-
 const ErrorBound kBf16Bound = [](Index depth, bool accumulate, double products, double c0) {
   // The add into an accumulated C rounds once more in fp32.
-  return Bf16Bound(depth) * products + (accumulate ? testing::Fp32Gamma(1) * (products + c0) : 0.0);
+  return testing::Bf16Bound(depth) * products + (accumulate ? testing::Fp32Gamma(1) * (products + c0) : 0.0);
 };
 
 TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
@@ -55,7 +43,7 @@ TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
   // The bound is sharp to within a small factor, and far above fp32's: the
   // kernel really rounds its operands to bf16 (an fp32 kernel would pass the
   // check above too, and fail this one).
-  EXPECT_GT(largest_relative, 0.25 * kBf16UnitRoundoff);
+  EXPECT_GT(largest_relative, 0.25 * testing::kBf16UnitRoundoff);
 }
 
 TEST(Bf16Matmul, RoundsEachOperandToNearestBf16) {

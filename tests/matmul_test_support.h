@@ -63,6 +63,18 @@ inline double Fp32Gamma(Eigen::Index terms) {
   return (terms + 2) * u / (1 - (terms + 2) * u);
 }
 
+// bf16 keeps 8 significant bits: rounding to nearest moves a value by at most
+// u = 2^-8 of itself, so a product of two rounded operands is within
+// (2u + u^2) |a b| of the exact one. vdpbf16ps then sums the (exactly
+// representable) products in fp32, within gamma(k + 2) of fp32's unit
+// roundoff as any fp32 summation (Higham, section 3.1).
+inline constexpr double kBf16UnitRoundoff = 1.0 / 256;
+
+inline double Bf16Bound(Eigen::Index depth) {
+  const double rounding = 2 * kBf16UnitRoundoff + kBf16UnitRoundoff * kBf16UnitRoundoff;
+  return rounding + Fp32Gamma(depth) * (1 + rounding);
+}
+
 // The largest error a kernel may make in one entry of C = op(A) op(B) (+ C0
 // when accumulating), given the depth, sum_l |op(A)_il op(B)_lj| (products)
 // and |C0_ij| (0 when assigning).

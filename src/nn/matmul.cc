@@ -169,8 +169,7 @@ void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index dep
   if (!a.transposed) {
     // A depth step of the block is one contiguous run of a column, read whole
     // and dealt to the panels 16 rows at a time: a panel at a time would read
-    // each column in short runs at a stride, which the prefetcher follows badly
-    // PACKING_MEASURE.
+    // each column in short runs at a stride, which the prefetcher follows badly.
     for (Index k = 0; k < depth; ++k) {
       const float* source = a.data + row0 + (k0 + k) * a.outer_stride;
       for (Index r = 0; r < RoundUp(rows, kTileRows); r += 16) {
