@@ -483,9 +483,15 @@ TEST(Config, Bf16KernelAndItsProducts) {
     const RunConfig again = ParseOk(RunConfigToToml(some));
     EXPECT_EQ(again.train.matmul, MatmulChoice::kBf16);
     EXPECT_EQ(again.train.bf16_products, some.train.bf16_products);
+    // The act role alone: the update in fp32, the actors acting from bf16 copies.
+    const RunConfig act = ParseOk(With("train", "matmul = \"bf16\"\nbf16_products = [\"act\"]"));
+    EXPECT_EQ(ResolveComputeSettings(act.train).bf16_roles, static_cast<nn::ProductRoles>(nn::ProductRole::kAct));
+    EXPECT_EQ(ParseOk(RunConfigToToml(act)).train.bf16_products, act.train.bf16_products);
+    EXPECT_TRUE(nn::Includes(nn::kDefaultBf16Roles, nn::ProductRole::kAct));
     const std::string role = ParseError(With("train", "matmul = \"bf16\"\nbf16_products = [\"backward\"]"));
     EXPECT_NE(role.find("train.bf16_products"), std::string::npos) << role;
     EXPECT_NE(role.find("\"backward\""), std::string::npos) << role;
+    EXPECT_NE(role.find("\"act\""), std::string::npos) << role << ": the error lists every role";
     const std::string none = ParseError(With("train", "matmul = \"bf16\"\nbf16_products = []"));
     EXPECT_NE(none.find("at least one"), std::string::npos) << none;
     const std::string threads = ParseError(With("train", "matmul = \"bf16\"\nthreads = 2"));
