@@ -161,6 +161,34 @@ void BM_ActorInference(benchmark::State& state) {
 }
 BENCHMARK(BM_ActorInference)->Args({1, 200})->Args({256, 200})->Args({1, 700})->Args({256, 700});
 
+// One rollout step of an actor: args {width, kernel}, kernel 0 = the fp32
+// matrix-vector path, 1 = the bf16 "act" role's packed copy (packed once,
+// outside the loop, as a rollout packs once per update).
+void BM_ActorStep(benchmark::State& state) {
+  const int width = static_cast<int>(state.range(0));
+  const bool bf16 = state.range(1) == 1;
+  if (bf16 && !nn::Bf16MatmulAvailable()) {
+    state.SkipWithError("this build has no bf16 kernel");
+    return;
+  }
+  Rng rng(1);
+  const nn::Mlp actor({40, width, 2, kNumActions, nn::OutputActivation::kSoftmax}, rng);
+  const Eigen::MatrixXf x = Eigen::MatrixXf::Random(40, 1);
+  Eigen::MatrixXf y, a, b;
+  nn::Bf16Weights packed;
+  if (bf16) actor.PackBf16(&packed);
+  for (auto _ : state) {
+    if (bf16) {
+      actor.InferBf16(packed, x, y, a, b);
+    } else {
+      actor.Infer(x, y, a, b);
+    }
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_ActorStep)->ArgsProduct({{200, 700}, {0, 1}});
+
 // One critic step (TD loss forward/backward + Adam): args {agents, width}.
 void BM_CriticUpdate(benchmark::State& state) {
   const int agents = static_cast<int>(state.range(0));

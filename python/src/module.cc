@@ -9,7 +9,9 @@
 #include <cstring>
 #include <exception>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -235,9 +237,25 @@ class Run {
       const nn::ScopedCompute compute(run_.maddpg->config().compute);
       // numpy's row-major [batch, size] is Eigen's column-major [size, batch].
       const Eigen::Map<const Eigen::MatrixXf> observations(input, size, batch);
+      const nn::Mlp& actor = std::as_const(*run_.maddpg).agent(agent).actor;
       Eigen::MatrixXf y, a, b;
-      run_.maddpg->agent(agent).actor.Infer(observations, y, a, b);
-      std::memcpy(output, y.data(), sizeof(float) * static_cast<size_t>(y.size()));
+      if (nn::CurrentMatmulKernel() == nn::MatmulKernel::kBf16 &&
+          nn::Includes(nn::CurrentBf16Roles(), nn::ProductRole::kAct)) {
+        // As the agents act in training and evaluation (Maddpg::Act): one
+        // observation at a time, from a bf16 copy of the weights, packed once.
+        const std::lock_guard<std::mutex> lock(*bf16_mutex_);
+        bf16_actors_.resize(run_.maddpg->num_agents());
+        actor.PackBf16(&bf16_actors_[agent]);
+        Eigen::MatrixXf column(size, 1);
+        for (py::ssize_t k = 0; k < batch; ++k) {
+          column = observations.col(k);
+          actor.InferBf16(bf16_actors_[agent], column, y, a, b);
+          std::memcpy(output + k * actions, y.data(), sizeof(float) * static_cast<size_t>(actions));
+        }
+      } else {
+        actor.Infer(observations, y, a, b);
+        std::memcpy(output, y.data(), sizeof(float) * static_cast<size_t>(y.size()));
+      }
     }
     return out;
   }
@@ -272,6 +290,10 @@ class Run {
     return text + (x.ndim() == 1 ? ",)" : ")");
   }
   LoadedRun run_;
+  // Per agent, the actor's weights for the bf16 "act" role; Python threads
+  // may ask side by side.
+  std::unique_ptr<std::mutex> bf16_mutex_ = std::make_unique<std::mutex>();
+  std::vector<nn::Bf16Weights> bf16_actors_;
 };
 
 PolicyMode Policy(const std::string& name) {

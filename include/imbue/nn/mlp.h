@@ -155,16 +155,16 @@ class BasicMlp {
   // Inference without touching the cache; scratch buffers are the caller's.
   // x: [input, B]; y: [output, B].
   template <class X>
-  void Infer(const X& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b) {
+  void Infer(const X& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b) const {
     const MatrixS* in = nullptr;
     for (int k = 0; k < num_layers(); ++k) {
       MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
       out.resize(layers_[k].out, x.cols());
       const auto layer = [&](const auto& input) {
         if (k < num_layers() - 1) {
-          LinearReluForward(WeightsView(k), BiasView(k), input, out);
+          LinearReluForward(weights(k), bias(k), input, out);
         } else {
-          LinearForward(WeightsView(k), BiasView(k), input, out);
+          LinearForward(weights(k), bias(k), input, out);
           ActivateOutput(out);
         }
       };

@@ -55,14 +55,26 @@ def test_train_load_evaluate_round_trip(tmp_path, config_path):
     assert report == imbue.evaluate(out, episodes=50, seed=3, trajectories=True)
 
 
-def test_the_loaded_policy_takes_the_actions_evaluation_recorded(tmp_path, config_path):
+@pytest.mark.parametrize("matmul", ["auto", "bf16"])
+def test_the_loaded_policy_takes_the_actions_evaluation_recorded(tmp_path, config_path, matmul):
     # Replay evaluate's trajectories (argmax policy) through the numpy grid,
     # which follows the C++ grid's rules exactly: at every state the Python
-    # policy's act must choose the action the C++ evaluation took.
+    # policy's act must choose the action the C++ evaluation took. On the bf16
+    # kernel both act from bf16 copies of the actors' weights (the "act" role).
     from numpy_grid import NumpyGridEnv
 
-    run = imbue.train(config_path("paper-dual.toml"), overrides=dict(SHORT, **{"train.iterations": 30}),
-                      out=tmp_path / "r", progress=False)
+    overrides = dict(SHORT, **{"train.iterations": 30, "train.matmul": matmul})
+    try:
+        run = imbue.train(config_path("paper-dual.toml"), overrides=overrides, out=tmp_path / "r", progress=False)
+    except ValueError as error:
+        if matmul == "bf16" and "AVX512-BF16" in str(error):
+            pytest.skip("this build has no bf16 kernel")
+        raise
+    if matmul == "bf16":
+        # A batch is acted on one observation at a time, as the agents act: the same bits as single calls.
+        x = np.random.default_rng(2).normal(size=(9, run.spec["observation_sizes"][0])).astype(np.float32)
+        batch = run.policies[0].probabilities(x)
+        np.testing.assert_array_equal(batch, np.stack([run.policies[0].probabilities(row) for row in x]))
     report = imbue.evaluate(run, episodes=20, seed=8, trajectories=True)
     env = NumpyGridEnv.from_config(config_path("paper-dual.toml"))
     checked = 0
