@@ -298,7 +298,6 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
   const int m = num_actions_;
   const int obs_rows = total_observation_size_;
   const float gamma = static_cast<float>(config_.gamma);
-  const float tau = static_cast<float>(config_.tau);
   const float reward_scale = static_cast<float>(config_.reward_scale);
   MaddpgAgent& agent = agents_[i];
   const Eigen::Index b = batch.observations.cols();
@@ -344,8 +343,9 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
   stat.critic_loss = share(0) * parts_[0].critic_loss;
   for (int p = 1; p < parts; ++p) stat.critic_loss += share(p) * parts_[p].critic_loss;
   guard(std::isfinite(stat.critic_loss), "critic loss");
-  ApplyGradients(agent.critic, agent.critic_optimizer, parts, share, [&](int p) -> nn::Mlp& { return critic_of(p); },
-                 guard, "critic gradient", "critic parameters");
+  // The critic's soft update comes with its step: the actor step reads the critic, never its target.
+  ApplyGradients(agent.critic, agent.critic_optimizer, agent.target_critic, parts, share,
+                 [&](int p) -> nn::Mlp& { return critic_of(p); }, guard, "critic gradient", "critic parameters");
 
   // Actor step on the updated critic, reusing each part's actor forward.
   ForEachOnTeam(parts, [&](int p) {
@@ -368,40 +368,63 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
     stat.regularizer_loss += share(p) * parts_[p].actor_loss.penalty;
   }
   guard(std::isfinite(stat.actor_loss), "actor loss");
-  ApplyGradients(agent.actor, agent.actor_optimizer, parts, share, [&](int p) -> nn::Mlp& { return actor_of(p); },
-                 guard, "actor gradient", "actor parameters");
-
-  ForEachOnTeam(parts, [&](int p) {
-    const ColumnRange actor_range = PartColumns(agent.actor.num_parameters(), p, parts);
-    nn::SoftUpdateRange(agent.actor, tau, agent.target_actor, actor_range.begin, actor_range.count);
-    const ColumnRange critic_range = PartColumns(agent.critic.num_parameters(), p, parts);
-    nn::SoftUpdateRange(agent.critic, tau, agent.target_critic, critic_range.begin, critic_range.count);
-  });
+  ApplyGradients(agent.actor, agent.actor_optimizer, agent.target_actor, parts, share,
+                 [&](int p) -> nn::Mlp& { return actor_of(p); }, guard, "actor gradient", "actor parameters");
 }
 
 template <class Share, class PartNetwork, class Guard>
-void Maddpg::ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, int parts, const Share& share,
+void Maddpg::ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, nn::Mlp& target, int parts, const Share& share,
                             const PartNetwork& part_network, const Guard& guard, const char* gradient_name,
                             const char* parameters_name) {
-  // The parts' gradients are summed and the step taken range by range over
-  // the parameters, each thread its own range; clipping needs the whole
-  // gradient's norm first, so it takes the step on one thread.
+  // The parts' gradients are summed, checked, stepped on, checked again and
+  // soft-updated into the target range by range over the parameters, each
+  // thread its own range, chunk by chunk within it so that the chunk's arrays
+  // stay in L2 (as nn::StepAndSoftUpdate). Chunks end at multiples of
+  // kChunk, so every chunk but a range's first starts aligned and Eigen
+  // evaluates each entry as it did over the whole range: the same bits.
+  // Clipping needs the whole gradient's norm first, so it steps on one thread.
+  constexpr Eigen::Index kChunk = 8192;
   const Eigen::Index size = network.num_parameters();
   const bool clip = config_.gradient_clip > 0.0;
+  const float tau = static_cast<float>(config_.tau);
   if (!clip) optimizer.BeginStep();
+  Eigen::VectorXf& gradients = network.gradients();
+  // Taken once, on this thread: each gives its network a new version.
+  Eigen::VectorXf& parameters = network.parameters();
+  Eigen::VectorXf& target_parameters = target.parameters();
+  part_finite_.assign(2 * static_cast<size_t>(parts), 1);
   ForEachOnTeam(parts, [&](int p) {
     const ColumnRange range = PartColumns(size, p, parts);
-    auto gradient = network.gradients().segment(range.begin, range.count);
-    gradient *= share(0);
-    for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(range.begin, range.count);
-    if (!clip) optimizer.StepRange(network.parameters(), network.gradients(), range.begin, range.count);
+    for (Eigen::Index begin = range.begin; begin < range.begin + range.count;) {
+      const Eigen::Index end = std::min(range.begin + range.count, (begin / kChunk + 1) * kChunk);
+      const Eigen::Index count = end - begin;
+      auto gradient = gradients.segment(begin, count);
+      gradient *= share(0);
+      for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(begin, count);
+      if (!clip) {
+        if (!nn::AllFinite(gradient)) part_finite_[2 * p] = 0;
+        optimizer.StepRange(parameters, gradients, begin, count);
+        if (!nn::AllFinite(parameters.segment(begin, count))) part_finite_[2 * p + 1] = 0;
+        nn::SoftUpdateRange(parameters, tau, target_parameters, begin, count);
+      }
+      begin = end;
+    }
   });
-  guard(nn::AllFinite(network.gradients()), gradient_name);
   if (clip) {
-    nn::ClipGradientNorm(network.gradients(), config_.gradient_clip);
-    optimizer.Step(network.parameters(), network.gradients());
+    guard(nn::AllFinite(gradients), gradient_name);
+    nn::ClipGradientNorm(gradients, config_.gradient_clip);
+    optimizer.Step(parameters, gradients);
+    guard(nn::AllFinite(parameters), parameters_name);
+    nn::SoftUpdate(network, tau, target);
+    return;
   }
-  guard(nn::AllFinite(network.parameters()), parameters_name);
+  bool gradients_finite = true, parameters_finite = true;
+  for (int p = 0; p < parts; ++p) {
+    gradients_finite = gradients_finite && part_finite_[2 * p];
+    parameters_finite = parameters_finite && part_finite_[2 * p + 1];
+  }
+  guard(gradients_finite, gradient_name);
+  guard(parameters_finite, parameters_name);
 }
 
 }  // namespace imbue

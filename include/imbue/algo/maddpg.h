@@ -154,8 +154,9 @@ class Maddpg {
   void UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentUpdateStats& stat);
   // Sums the parts' gradients into network's, weighted by share(p), and takes
   // the optimizer step; guard(finite, what) records a divergence.
+  // Then the soft update of target.
   template <class Share, class PartNetwork, class Guard>
-  void ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, int parts, const Share& share,
+  void ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, nn::Mlp& target, int parts, const Share& share,
                       const PartNetwork& part_network, const Guard& guard, const char* gradient_name,
                       const char* parameters_name);
 
@@ -182,6 +183,7 @@ class Maddpg {
     Eigen::VectorXf action_sum;  // Sum over the part's columns of mu_i(o_i).
   };
   std::vector<BatchPart> parts_;
+  std::vector<uint8_t> part_finite_;  // ApplyGradients: per part, its gradients' and parameters' checks.
 };
 
 }  // namespace imbue

@@ -38,13 +38,14 @@ StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, doub
     ClipGradientNorm(gradients, gradient_clip);
   }
   Vector<S>& parameters = network.parameters();
+  Vector<S>& target_parameters = target.parameters();
   optimizer.BeginStep();
   for (Eigen::Index begin = 0; begin < parameters.size(); begin += kChunk) {
     const Eigen::Index count = std::min(kChunk, parameters.size() - begin);
     if (!clipping && !AllFinite(gradients.segment(begin, count))) checks.gradients_finite = false;
     optimizer.StepRange(parameters, gradients, begin, count);
     if (!AllFinite(parameters.segment(begin, count))) checks.parameters_finite = false;
-    SoftUpdateRange(network, tau, target, begin, count);
+    SoftUpdateRange(parameters, tau, target_parameters, begin, count);
   }
   return checks;
 }

@@ -292,11 +292,12 @@ void SoftUpdate(const BasicMlp<S>& source, S tau, BasicMlp<S>& target) {
   target.parameters() = tau * source.parameters() + (S(1) - tau) * target.parameters();
 }
 
-// SoftUpdate on parameters [begin, begin + count), for threads that split it.
+// SoftUpdate on entries [begin, begin + count) of two networks' parameter
+// vectors, for threads that split it: the caller takes target.parameters()
+// (a new version) once, before the threads start.
 template <class S>
-void SoftUpdateRange(const BasicMlp<S>& source, S tau, BasicMlp<S>& target, Eigen::Index begin, Eigen::Index count) {
-  target.parameters().segment(begin, count) =
-      tau * source.parameters().segment(begin, count) + (S(1) - tau) * target.parameters().segment(begin, count);
+void SoftUpdateRange(const Vector<S>& source, S tau, Vector<S>& target, Eigen::Index begin, Eigen::Index count) {
+  target.segment(begin, count) = tau * source.segment(begin, count) + (S(1) - tau) * target.segment(begin, count);
 }
 
 }  // namespace imbue::nn
