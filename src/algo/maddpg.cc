@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -319,8 +320,8 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
     nn::Mlp& critic = critic_of(p);
     nn::Mlp& actor = actor_of(p);
     if (p > 0) {
-      critic.parameters() = agent.critic.parameters();
-      actor.parameters() = agent.actor.parameters();
+      critic.parameters() = std::as_const(agent.critic).parameters();
+      actor.parameters() = std::as_const(agent.actor).parameters();
     }
     critic.ZeroGradients();
     actor.ZeroGradients();
@@ -354,7 +355,7 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
     AgentWorkspace& w = part.workspace;
     nn::Mlp& critic = critic_of(p);
     nn::Mlp& actor = actor_of(p);
-    if (p > 0) critic.parameters() = agent.critic.parameters();
+    if (p > 0) critic.parameters() = std::as_const(agent.critic).parameters();
     w.actor_input = actor_input_.middleCols(cols.begin, cols.count);
     part.actor_loss = ActorLoss(
         actor, critic, batch.observations.block(observation_offsets_[i], cols.begin, observation_sizes_[i], cols.count),
