@@ -239,17 +239,15 @@ class Run {
       const Eigen::Map<const Eigen::MatrixXf> observations(input, size, batch);
       const nn::Mlp& actor = std::as_const(*run_.maddpg).agent(agent).actor;
       Eigen::MatrixXf y, a, b;
-      if (nn::CurrentMatmulKernel() == nn::MatmulKernel::kBf16 &&
-          nn::Includes(nn::CurrentBf16Roles(), nn::ProductRole::kAct)) {
+      if (nn::ActsInBf16()) {
         // As the agents act in training and evaluation (Maddpg::Act): one
         // observation at a time, from a bf16 copy of the weights, packed once.
         const std::lock_guard<std::mutex> lock(*bf16_mutex_);
         bf16_actors_.resize(run_.maddpg->num_agents());
-        actor.PackBf16(&bf16_actors_[agent]);
         Eigen::MatrixXf column(size, 1);
         for (py::ssize_t k = 0; k < batch; ++k) {
           column = observations.col(k);
-          actor.InferBf16(bf16_actors_[agent], column, y, a, b);
+          actor.InferToAct(column, y, a, b, &bf16_actors_[agent]);
           std::memcpy(output + k * actions, y.data(), sizeof(float) * static_cast<size_t>(actions));
         }
       } else {

@@ -7,7 +7,6 @@
 
 #include <fmt/format.h>
 
-#include "imbue/nn/fused_step.h"
 
 namespace imbue {
 namespace {
@@ -149,16 +148,9 @@ void Maddpg::Act(std::span<const float> observations, Eigen::MatrixXf& distribut
   // packed on the agent's own thread at the first step after its actor changed.
   ForEachOnTeam(num_agents(), [&](int i) {
     ActWorkspace& w = act_workspaces_[i];
-    const nn::Mlp& actor = agents_[i].actor;
     w.observation = Eigen::Map<const Eigen::VectorXf>(observations.data() + observation_offsets_[i],
                                                       observation_sizes_[i]);
-    if (nn::CurrentMatmulKernel() == nn::MatmulKernel::kBf16 &&
-        nn::Includes(nn::CurrentBf16Roles(), nn::ProductRole::kAct)) {
-      actor.PackBf16(&w.bf16_actor);
-      actor.InferBf16(w.bf16_actor, w.observation, w.distribution, w.scratch_a, w.scratch_b);
-    } else {
-      agents_[i].actor.Infer(w.observation, w.distribution, w.scratch_a, w.scratch_b);
-    }
+    agents_[i].actor.InferToAct(w.observation, w.distribution, w.scratch_a, w.scratch_b, &w.bf16_actor);
     distributions.col(i) = w.distribution;
   });
 }
@@ -379,50 +371,43 @@ void Maddpg::ApplyGradients(nn::Mlp& network, nn::Adam& optimizer, nn::Mlp& targ
                             const char* parameters_name) {
   // The parts' gradients are summed, checked, stepped on, checked again and
   // soft-updated into the target range by range over the parameters, each
-  // thread its own range, chunk by chunk within it so that the chunk's arrays
-  // stay in L2 (as nn::StepAndSoftUpdate). Chunks end at multiples of
-  // kChunk, so every chunk but a range's first starts aligned and Eigen
-  // evaluates each entry as it did over the whole range: the same bits.
+  // thread its own range, in cache-sized chunks (nn::StepRangeAndSoftUpdate).
   // Clipping needs the whole gradient's norm first, so it steps on one thread.
-  constexpr Eigen::Index kChunk = 8192;
   const Eigen::Index size = network.num_parameters();
   const bool clip = config_.gradient_clip > 0.0;
   const float tau = static_cast<float>(config_.tau);
-  if (!clip) optimizer.BeginStep();
   Eigen::VectorXf& gradients = network.gradients();
-  // Taken once, on this thread: each gives its network a new version.
-  Eigen::VectorXf& parameters = network.parameters();
-  Eigen::VectorXf& target_parameters = target.parameters();
-  part_finite_.assign(2 * static_cast<size_t>(parts), 1);
-  ForEachOnTeam(parts, [&](int p) {
-    const ColumnRange range = PartColumns(size, p, parts);
-    for (Eigen::Index begin = range.begin; begin < range.begin + range.count;) {
-      const Eigen::Index end = std::min(range.begin + range.count, (begin / kChunk + 1) * kChunk);
-      const Eigen::Index count = end - begin;
-      auto gradient = gradients.segment(begin, count);
-      gradient *= share(0);
-      for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(begin, count);
-      if (!clip) {
-        if (!nn::AllFinite(gradient)) part_finite_[2 * p] = 0;
-        optimizer.StepRange(parameters, gradients, begin, count);
-        if (!nn::AllFinite(parameters.segment(begin, count))) part_finite_[2 * p + 1] = 0;
-        nn::SoftUpdateRange(parameters, tau, target_parameters, begin, count);
-      }
-      begin = end;
-    }
-  });
+  const auto sum_parts = [&](Eigen::Index begin, Eigen::Index count) {
+    auto gradient = gradients.segment(begin, count);
+    gradient *= share(0);
+    for (int q = 1; q < parts; ++q) gradient += share(q) * part_network(q).gradients().segment(begin, count);
+  };
   if (clip) {
+    ForEachOnTeam(parts, [&](int p) {
+      const ColumnRange range = PartColumns(size, p, parts);
+      sum_parts(range.begin, range.count);
+    });
     guard(nn::AllFinite(gradients), gradient_name);
     nn::ClipGradientNorm(gradients, config_.gradient_clip);
-    optimizer.Step(parameters, gradients);
-    guard(nn::AllFinite(parameters), parameters_name);
+    optimizer.Step(network.parameters(), gradients);
+    guard(nn::AllFinite(network.parameters()), parameters_name);
     nn::SoftUpdate(network, tau, target);
     return;
   }
+  optimizer.BeginStep();
+  // Taken once, on this thread: each gives its network a new version.
+  Eigen::VectorXf& parameters = network.parameters();
+  Eigen::VectorXf& target_parameters = target.parameters();
+  part_checks_.assign(parts, nn::StepChecks{});
+  ForEachOnTeam(parts, [&](int p) {
+    const ColumnRange range = PartColumns(size, p, parts);
+    part_checks_[p] = nn::StepRangeAndSoftUpdate(parameters, gradients, optimizer, tau, target_parameters, range.begin,
+                                                 range.begin + range.count, /*check_gradients=*/true, sum_parts);
+  });
   bool gradients_finite = true, parameters_finite = true;
-  for (int p = 0; p < parts; ++p) {
-    gradients_finite = gradients_finite && part_finite_[2 * p];
-    parameters_finite = parameters_finite && part_finite_[2 * p + 1];
+  for (const nn::StepChecks& checks : part_checks_) {
+    gradients_finite = gradients_finite && checks.gradients_finite;
+    parameters_finite = parameters_finite && checks.parameters_finite;
   }
   guard(gradients_finite, gradient_name);
   guard(parameters_finite, parameters_name);

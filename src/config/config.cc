@@ -210,8 +210,7 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
       nn::ProductRole role;
       if (!ParseProductRole(name, &role)) {
         reader.Fail("bf16_products", *node,
-                    "an array of \"forward\", \"input_gradient\", \"weight_gradient\", \"act\", got \"" + name +
-                        "\"");
+                    "an array of " + ProductRolesToToml(nn::kAllProductRoles) + ", got \"" + name + "\"");
       }
       train.bf16_products |= static_cast<nn::ProductRoles>(role);
     }

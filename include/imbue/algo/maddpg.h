@@ -14,6 +14,7 @@
 #include "imbue/algo/regularizer.h"
 #include "imbue/core/thread_team.h"
 #include "imbue/nn/adam.h"
+#include "imbue/nn/fused_step.h"
 #include "imbue/nn/matmul.h"
 #include "imbue/nn/mlp.h"
 #include "imbue/replay/replay_buffer.h"
@@ -183,7 +184,7 @@ class Maddpg {
     Eigen::VectorXf action_sum;  // Sum over the part's columns of mu_i(o_i).
   };
   std::vector<BatchPart> parts_;
-  std::vector<uint8_t> part_finite_;  // ApplyGradients: per part, its gradients' and parameters' checks.
+  std::vector<nn::StepChecks> part_checks_;  // ApplyGradients: per part, its range's checks.
 };
 
 }  // namespace imbue

@@ -20,33 +20,51 @@ struct StepChecks {
   bool parameters_finite = true;
 };
 
+// 8192 floats: a chunk's five arrays (parameters, gradients, both moments,
+// the target's parameters) take 160 KB.
+inline constexpr Eigen::Index kStepChunk = 8192;
+
+// Entries [begin, end) of the step, for one thread's range: chunk by chunk,
+// prepare(b, n) readies the gradients of [b, b + n) (the batch split sums its
+// parts' there; nothing for one network), then the gradients are checked
+// (where check_gradients), the step is taken, the parameters checked and
+// soft-updated into target_parameters. Chunks end at multiples of
+// kStepChunk, so every chunk but the range's first starts aligned and Eigen
+// evaluates each entry as it would over the whole range: the same bits.
+// optimizer.BeginStep() comes first, once, on one thread.
+template <class S, class Prepare>
+StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradients, BasicAdam<S>& optimizer, S tau,
+                                  Vector<S>& target_parameters, Eigen::Index begin, Eigen::Index end,
+                                  bool check_gradients, const Prepare& prepare) {
+  StepChecks checks;
+  while (begin < end) {
+    const Eigen::Index count = std::min(end, (begin / kStepChunk + 1) * kStepChunk) - begin;
+    prepare(begin, count);
+    if (check_gradients && !AllFinite(gradients.segment(begin, count))) checks.gradients_finite = false;
+    optimizer.StepRange(parameters, gradients, begin, count);
+    if (!AllFinite(parameters.segment(begin, count))) checks.parameters_finite = false;
+    SoftUpdateRange(parameters, tau, target_parameters, begin, count);
+    begin += count;
+  }
+  return checks;
+}
+
 // Checks network's gradients, clips them to gradient_clip (0: off), takes
 // optimizer's step on its parameters and checks them, then
 // target <- tau * network + (1 - tau) * target.
 template <class S>
 StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, double gradient_clip, S tau,
                              BasicMlp<S>& target) {
-  // 8192 floats: the chunk's five arrays (parameters, gradients, both
-  // moments, the target's parameters) take 160 KB.
-  constexpr Eigen::Index kChunk = 8192;
-  StepChecks checks;
   Vector<S>& gradients = network.gradients();
   // Clipping needs the whole gradient's norm first, and the check comes before it.
   const bool clipping = gradient_clip > 0.0;
-  if (clipping) {
-    checks.gradients_finite = AllFinite(gradients);
-    ClipGradientNorm(gradients, gradient_clip);
-  }
+  const bool finite_before_clipping = !clipping || AllFinite(gradients);
+  if (clipping) ClipGradientNorm(gradients, gradient_clip);
   Vector<S>& parameters = network.parameters();
-  Vector<S>& target_parameters = target.parameters();
   optimizer.BeginStep();
-  for (Eigen::Index begin = 0; begin < parameters.size(); begin += kChunk) {
-    const Eigen::Index count = std::min(kChunk, parameters.size() - begin);
-    if (!clipping && !AllFinite(gradients.segment(begin, count))) checks.gradients_finite = false;
-    optimizer.StepRange(parameters, gradients, begin, count);
-    if (!AllFinite(parameters.segment(begin, count))) checks.parameters_finite = false;
-    SoftUpdateRange(parameters, tau, target_parameters, begin, count);
-  }
+  StepChecks checks = StepRangeAndSoftUpdate(parameters, gradients, optimizer, tau, target.parameters(), 0,
+                                             parameters.size(), !clipping, [](Eigen::Index, Eigen::Index) {});
+  checks.gradients_finite = checks.gradients_finite && finite_before_clipping;
   return checks;
 }
 

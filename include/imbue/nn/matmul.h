@@ -74,6 +74,12 @@ ProductRoles CurrentBf16Roles();
 // Measured (docs/performance.md): every role, bf16.
 inline constexpr ProductRoles kDefaultBf16Roles = kAllProductRoles;
 
+// Whether the calling thread's actors act from bf16 copies of their weights:
+// the bf16 kernel with the "act" role.
+inline bool ActsInBf16() {
+  return CurrentMatmulKernel() == MatmulKernel::kBf16 && Includes(CurrentBf16Roles(), ProductRole::kAct);
+}
+
 // How a trainer or a loaded model computes: the kernel, and the threads that
 // Eigen's products may split over (OpenMP's per-thread setting, which Eigen
 // reads when nothing called Eigen::setNbThreads).

@@ -222,6 +222,18 @@ class BasicMlp {
     }
   }
 
+  // One column x [input, 1] as an agent acting sees it: through InferBf16
+  // from packed (packed again first if this version is not in it) where the
+  // calling thread's settings name the "act" role, else through Infer.
+  void InferToAct(const MatrixS& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b, Bf16Weights* packed) const {
+    if (ActsInBf16()) {
+      PackBf16(packed);
+      InferBf16(*packed, x, y, scratch_a, scratch_b);
+    } else {
+      Infer(x, y, scratch_a, scratch_b);
+    }
+  }
+
   // Backward pass from d_output = dLoss/d(output) [output, B] of the last Forward.
   // accumulate_parameter_gradients adds dLoss/dtheta to gradients(); d_input, if
   // given, receives dLoss/dx [input, B]. An actor update needs only d_input of the
