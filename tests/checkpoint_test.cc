@@ -2,16 +2,22 @@
 // byte for byte; every truncation, every single-bit flip and each deliberate
 // structural corruption is rejected with a message that says where; random
 // corruptions behind the checksum never crash the parser or RestoreState; a
-// checkpoint of another architecture is refused before anything is copied.
+// checkpoint of another architecture is refused before anything is copied;
+// a checkpoint streamed from a live trainer is the serialized bytes whatever
+// the chunk, and a failed write names the file and keeps the old one.
 
 #include "imbue/io/checkpoint.h"
 
+#include <sys/resource.h>
+
+#include <csignal>
 #include <cstdint>
 #include <cstring>
 #include <functional>
 #include <iostream>
 #include <iterator>
 #include <limits>
+#include <filesystem>
 #include <map>
 #include <optional>
 #include <random>
@@ -184,6 +190,61 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
 }
 
 // Before its first iteration: an empty replay, whose matrices have rows but no columns.
+// What training writes (straight from the trainer's memory, through a chunk
+// buffer, hashed as it goes) is what SerializeCheckpoint makes of a copy of the
+// same state: with chunks smaller than a field, than a frame, than an array,
+// and larger than the file.
+TEST(Checkpoint, StreamedFromALiveTrainerItIsTheSerializedBytesWhateverTheChunk) {
+  const RunConfig config = SmallPreset("paper-dual.toml", {{"train.agent_threads", "2"}});
+  const Checkpoint copied = MakeCheckpoint(config, 3);
+  const std::string bytes = SerializeCheckpoint(copied);
+  Trainer trainer(config);
+  for (int it = 0; it < 3; ++it) trainer.RunIteration();
+  TempDir dir;
+  const std::string path = dir / "checkpoint.bin";
+  for (size_t chunk : {size_t{1}, size_t{5}, size_t{12}, size_t{4096}, kCheckpointChunkBytes, size_t{1} << 30}) {
+    SCOPED_TRACE(chunk);
+    const Status saved = SaveCheckpoint(path, CheckpointView{copied.config_toml, trainer.ViewState(), copied.log}, chunk);
+    ASSERT_TRUE(saved.ok()) << saved.message();
+    EXPECT_EQ(imbue::testing::ReadAll(path), bytes);
+  }
+  // Nothing but the file is left in the directory.
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path()), std::filesystem::directory_iterator()), 1);
+}
+
+// A write that fails part-way (here the file-size limit, as a full disk would)
+// names the file and why, leaves the checkpoint already there as it was, and
+// leaves no temporary file behind.
+TEST(Checkpoint, AWriteThatFailsPartWayNamesTheFileAndKeepsTheOldOne) {
+  const RunConfig config = SmallPreset("paper-dual.toml");
+  const Checkpoint older = MakeCheckpoint(config, 1);
+  const Checkpoint newer = MakeCheckpoint(config, 2);
+  TempDir dir;
+  const std::string path = dir / "checkpoint.bin";
+  ASSERT_TRUE(SaveCheckpoint(path, older).ok());
+  const std::string older_bytes = imbue::testing::ReadAll(path);
+
+  struct rlimit saved_limit {};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &saved_limit), 0);
+  struct rlimit limit = saved_limit;
+  limit.rlim_cur = older_bytes.size() / 2;
+  const auto saved_handler = std::signal(SIGXFSZ, SIG_IGN);  // write(2) fails with EFBIG instead.
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &limit), 0);
+  const Status failed = SaveCheckpoint(path, newer);
+  ::setrlimit(RLIMIT_FSIZE, &saved_limit);
+  std::signal(SIGXFSZ, saved_handler);
+
+  ASSERT_FALSE(failed.ok());
+  EXPECT_NE(failed.message().find(path), std::string::npos) << failed.message();
+  EXPECT_NE(failed.message().find("write failed"), std::string::npos) << failed.message();
+  EXPECT_EQ(imbue::testing::ReadAll(path), older_bytes);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path()), std::filesystem::directory_iterator()), 1);
+
+  const Status missing = SaveCheckpoint(dir / "no-such-directory/checkpoint.bin", newer);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.message().find("no-such-directory"), std::string::npos) << missing.message();
+}
+
 TEST(Checkpoint, AStateBeforeTheFirstIterationRoundTrips) {
   for (const char* preset : {"paper-single.toml", "paper-dual.toml"}) {
     SCOPED_TRACE(preset);

@@ -1,13 +1,15 @@
 // The memory estimate (train/memory.h): close to the peak resident memory of
-// real `imbue train` processes for configs dominated by each part (networks,
-// replay, update batch, batch-thread replicas); a config that cannot fit is
-// refused naming its key before anything is written; --dry-run shows the
-// estimate; and an allocation that fails anyway ends with exit 2.
+// real `imbue train` processes and their resumes, for configs dominated by
+// each part (networks, replay, update batch, batch-thread replicas); a config
+// that cannot fit is refused naming its key before anything is written;
+// --dry-run shows the estimate; and an allocation that fails anyway ends with
+// exit 2.
 
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <string>
@@ -42,11 +44,8 @@ std::vector<ConfigOverride> Overrides(const std::vector<std::string>& sets) {
   return overrides;
 }
 
-// Peak resident memory, in bytes, of `imbue train PRESET --set ...` run to
-// its end (a full replay buffer, the final checkpoint written).
-double PeakResidentBytes(const std::string& preset, const std::vector<std::string>& sets, const TempDir& dir) {
-  std::vector<std::string> args = {IMBUE_CLI_PATH, "train", kConfigs + preset, "--out", dir / "run", "--force", "-q"};
-  for (const std::string& set : sets) args.insert(args.end(), {"--set", set});
+// Peak resident memory, in bytes, of one imbue process run to its end.
+double PeakResidentBytesOf(std::vector<std::string> args) {
   std::vector<char*> argv;
   for (std::string& arg : args) argv.push_back(arg.data());
   argv.push_back(nullptr);
@@ -58,8 +57,22 @@ double PeakResidentBytes(const std::string& preset, const std::vector<std::strin
   int status = 0;
   struct rusage usage {};
   EXPECT_EQ(::wait4(pid, &status, 0, &usage), pid);
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "imbue train " << preset << " failed";
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "imbue " << args[1] << " failed";
   return static_cast<double>(usage.ru_maxrss) * 1024;  // Linux reports KiB.
+}
+
+// The higher peak of `imbue train PRESET --set ...` run to its end (a full
+// replay buffer, the final checkpoint written) and of a resume of that run
+// (as after a kill between the final checkpoint and the summary: the
+// checkpoint read back and restored into a fresh trainer).
+double PeakResidentBytes(const std::string& preset, const std::vector<std::string>& sets, const TempDir& dir) {
+  const std::string run = dir / "run";
+  std::vector<std::string> train = {IMBUE_CLI_PATH, "train", kConfigs + preset, "--out", run, "--force", "-q"};
+  for (const std::string& set : sets) train.insert(train.end(), {"--set", set});
+  const double trained = PeakResidentBytesOf(train);
+  fs::remove(fs::path(run) / "summary.json");
+  const double resumed = PeakResidentBytesOf({IMBUE_CLI_PATH, "train", "--resume", run, "-q"});
+  return std::max(trained, resumed);
 }
 
 TEST(MemoryEstimate, IsWithinAFifthOfThePeakOfRealRuns) {
@@ -85,7 +98,7 @@ TEST(MemoryEstimate, IsWithinAFifthOfThePeakOfRealRuns) {
        "algo.batch_size"},
       {"batch-thread replicas", "paper-single.toml",
        {"train.batch_threads=4", "algo.hidden_width=768", "train.iterations=2", "train.updates_per_iteration=1"},
-       "algo.hidden_width"},
+       "train.batch_threads"},
   };
   TempDir dir;
   // What the process holds whatever the config: the binary, its libraries, its threads.
@@ -154,7 +167,7 @@ TEST(MemoryEstimate, AFailedAllocationExitsTwoWithAMessage) {
   TempDir dir;
   const std::string command = "ulimit -v 400000; " + imbue::testing::Quote(IMBUE_CLI_PATH) + " train " +
                               imbue::testing::Quote(kConfigs + "paper-dual.toml") +
-                              " --set algo.hidden_width=1024 --set algo.hidden_layers=3 --set train.iterations=1 --out " +
+                              " --set algo.hidden_width=2048 --set algo.hidden_layers=3 --set train.iterations=1 --out " +
                               imbue::testing::Quote(dir / "run") + " -q 2>" + imbue::testing::Quote(dir / "err");
   const int status = std::system(("bash -c " + imbue::testing::Quote(command)).c_str());
   ASSERT_TRUE(WIFEXITED(status));

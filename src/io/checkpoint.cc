@@ -53,101 +53,122 @@ bool ParseNetworks(ByteReader& r, std::vector<NetworkState>* networks) {
 
 uint64_t CheckpointHash(std::string_view bytes) { return XXH3_64bits(bytes.data(), bytes.size()); }
 
-// The bytes SerializeCheckpoint writes, to within the fixed-size fields
-// (reserved as slack): one allocation for the whole file.
-size_t SerializedSizeBound(const Checkpoint& c) {
-  const TrainerState& t = c.trainer;
+namespace {
+
+// The bytes WriteCheckpoint writes, to within the fixed-size fields
+// (reserved as slack): one allocation for a file built in memory.
+size_t SerializedSizeBound(const CheckpointView& c) {
+  const TrainerStateView& t = c.trainer;
   size_t floats = 0;
-  for (const NetworkState& network : t.networks) floats += static_cast<size_t>(network.parameters.size());
-  for (const OptimizerState& adam : t.optimizers) {
-    floats += static_cast<size_t>(adam.first_moment.size() + adam.second_moment.size());
-  }
-  for (const Eigen::MatrixXf* m : {&t.replay.observations, &t.replay.actions, &t.replay.rewards,
-                                   &t.replay.next_observations, &t.replay.next_arrived}) {
-    floats += static_cast<size_t>(m->size());
-  }
+  for (const NetworkStateView& network : t.networks) floats += network.parameters.size();
+  for (const OptimizerStateView& adam : t.optimizers) floats += adam.first_moment.size() + adam.second_moment.size();
+  for (const MatrixView& m : t.replay.matrices()) floats += static_cast<size_t>(m.size());
   const size_t doubles = t.episode_returns.size() + c.log.train_returns.size();
   const size_t fields = 64 * (t.networks.size() + t.optimizers.size()) + 4096;  // Shapes, counts, section frames.
   return floats * sizeof(float) + doubles * sizeof(double) + c.config_toml.size() + t.environments.size() +
          c.log.metrics_csv.size() + c.log.last_check.size() + fields;
 }
 
-std::string SerializeCheckpoint(const Checkpoint& c) {
-  ByteWriter w;
-  w.Reserve(SerializedSizeBound(c));
+// Everything but the closing checksum.
+void WriteCheckpoint(const CheckpointView& c, ByteWriter& w) {
   w.PutBytes(kCheckpointMagic, sizeof(kCheckpointMagic));
   w.Put<uint32_t>(kCheckpointVersion);
-  const TrainerState& t = c.trainer;
+  const TrainerStateView& t = c.trainer;
 
-  w.BeginSection("CONF");
-  w.PutString(c.config_toml);
-  w.EndSection();
+  w.PutSection("CONF", [&](ByteWriter& s) { s.PutString(c.config_toml); });
 
-  w.BeginSection("NETS");
-  w.Put<uint32_t>(static_cast<uint32_t>(t.networks.size()));
-  for (const NetworkState& network : t.networks) {
-    w.Put<int32_t>(network.shape.input);
-    w.Put<int32_t>(network.shape.hidden_width);
-    w.Put<int32_t>(network.shape.hidden_layers);
-    w.Put<int32_t>(network.shape.output);
-    w.Put<int32_t>(static_cast<int32_t>(network.shape.output_activation));
-    w.PutVector(network.parameters);
-  }
-  w.EndSection();
+  w.PutSection("NETS", [&](ByteWriter& s) {
+    s.Put<uint32_t>(static_cast<uint32_t>(t.networks.size()));
+    for (const NetworkStateView& network : t.networks) {
+      s.Put<int32_t>(network.shape.input);
+      s.Put<int32_t>(network.shape.hidden_width);
+      s.Put<int32_t>(network.shape.hidden_layers);
+      s.Put<int32_t>(network.shape.output);
+      s.Put<int32_t>(static_cast<int32_t>(network.shape.output_activation));
+      s.PutFloats(network.parameters);
+    }
+  });
 
-  w.BeginSection("OPTM");
-  w.Put<uint32_t>(static_cast<uint32_t>(t.optimizers.size()));
-  for (const OptimizerState& adam : t.optimizers) {
-    w.Put<int64_t>(adam.step);
-    w.PutVector(adam.first_moment);
-    w.PutVector(adam.second_moment);
-  }
-  w.EndSection();
+  w.PutSection("OPTM", [&](ByteWriter& s) {
+    s.Put<uint32_t>(static_cast<uint32_t>(t.optimizers.size()));
+    for (const OptimizerStateView& adam : t.optimizers) {
+      s.Put<int64_t>(adam.step);
+      s.PutFloats(adam.first_moment);
+      s.PutFloats(adam.second_moment);
+    }
+  });
 
-  w.BeginSection("RPLY");
-  w.Put<int32_t>(t.replay.capacity);
-  w.Put<int32_t>(t.replay.size);
-  w.Put<int32_t>(t.replay.next);
-  for (const Eigen::MatrixXf* m : {&t.replay.observations, &t.replay.actions, &t.replay.rewards,
-                                   &t.replay.next_observations, &t.replay.next_arrived}) {
-    w.PutMatrix(*m);
-  }
-  w.EndSection();
+  w.PutSection("RPLY", [&](ByteWriter& s) {
+    s.Put<int32_t>(t.replay.capacity);
+    s.Put<int32_t>(t.replay.size);
+    s.Put<int32_t>(t.replay.next);
+    for (const MatrixView& m : t.replay.matrices()) s.PutMatrix(m.data, m.rows, m.cols);
+  });
 
-  w.BeginSection("RNGS");
-  w.PutRng(t.noise_rng);
-  w.PutRng(t.sample_rng);
-  w.EndSection();
+  w.PutSection("RNGS", [&](ByteWriter& s) {
+    s.PutRng(t.noise_rng);
+    s.PutRng(t.sample_rng);
+  });
 
-  w.BeginSection("ENVS");
-  w.PutString(t.env_kind);
-  w.PutBytes(t.environments.data(), t.environments.size());
-  w.EndSection();
+  w.PutSection("ENVS", [&](ByteWriter& s) {
+    s.PutString(t.env_kind);
+    s.PutBytes(t.environments.data(), t.environments.size());
+  });
 
-  w.BeginSection("LOOP");
-  w.Put<int64_t>(t.iteration);
-  w.Put<int64_t>(t.env_steps);
-  w.Put<int64_t>(t.episodes);
-  w.PutDoubles(t.episode_returns);
-  w.EndSection();
+  w.PutSection("LOOP", [&](ByteWriter& s) {
+    s.Put<int64_t>(t.iteration);
+    s.Put<int64_t>(t.env_steps);
+    s.Put<int64_t>(t.episodes);
+    s.PutDoubles(t.episode_returns);
+  });
 
-  w.BeginSection("RLOG");
-  w.PutString(c.log.metrics_csv);
-  w.PutDoubles(c.log.train_returns);
-  w.Put<double>(c.log.last_test_return);
-  w.Put<double>(c.log.rollout_seconds);
-  w.Put<double>(c.log.update_seconds);
-  w.Put<double>(c.log.wall_seconds);
-  w.Put<int64_t>(c.log.sessions);
-  w.Put<int64_t>(c.log.checks);
-  w.Put<int64_t>(c.log.passing_checks);
-  w.Put<int64_t>(c.log.stopped_at);
-  w.Put<double>(c.log.check_seconds);
-  w.PutString(c.log.last_check);
-  w.EndSection();
+  w.PutSection("RLOG", [&](ByteWriter& s) {
+    const RunLog& log = c.log;
+    s.PutString(log.metrics_csv);
+    s.PutDoubles(log.train_returns);
+    s.Put<double>(log.last_test_return);
+    s.Put<double>(log.rollout_seconds);
+    s.Put<double>(log.update_seconds);
+    s.Put<double>(log.wall_seconds);
+    s.Put<int64_t>(log.sessions);
+    s.Put<int64_t>(log.checks);
+    s.Put<int64_t>(log.passing_checks);
+    s.Put<int64_t>(log.stopped_at);
+    s.Put<double>(log.check_seconds);
+    s.PutString(log.last_check);
+  });
+}
 
+CheckpointView ViewOfCheckpoint(const Checkpoint& c) { return {c.config_toml, ViewOf(c.trainer), c.log}; }
+
+}  // namespace
+
+std::string SerializeCheckpoint(const Checkpoint& checkpoint) {
+  const CheckpointView c = ViewOfCheckpoint(checkpoint);
+  ByteWriter w;
+  w.Reserve(SerializedSizeBound(c));
+  WriteCheckpoint(c, w);
   w.Put<uint64_t>(CheckpointHash(w.bytes()));
   return std::move(w.bytes());
+}
+
+Status SaveCheckpoint(const std::string& path, const CheckpointView& checkpoint, size_t chunk_bytes) {
+  StatusOr<std::unique_ptr<AtomicFileWriter>> file = AtomicFileWriter::Create(path);
+  if (!file.ok()) return file.status();
+  // XXH3's streaming digest equals the one-shot CheckpointHash of the same bytes.
+  XXH3_state_t hash;
+  XXH3_64bits_reset(&hash);
+  ByteWriter w(
+      [&](std::string_view piece) {
+        XXH3_64bits_update(&hash, piece.data(), piece.size());
+        (*file)->Append(piece);
+      },
+      chunk_bytes);
+  WriteCheckpoint(checkpoint, w);
+  w.Flush();
+  const uint64_t digest = XXH3_64bits_digest(&hash);
+  (*file)->Append({reinterpret_cast<const char*>(&digest), sizeof(digest)});
+  return (*file)->Commit();
 }
 
 Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checksum) {
@@ -296,7 +317,7 @@ Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checks
 }
 
 Status SaveCheckpoint(const std::string& path, const Checkpoint& checkpoint) {
-  return WriteFileAtomically(path, SerializeCheckpoint(checkpoint));
+  return SaveCheckpoint(path, ViewOfCheckpoint(checkpoint));
 }
 
 Status LoadCheckpoint(const std::string& path, Checkpoint* checkpoint) {
@@ -314,7 +335,7 @@ Status LoadCheckpointModel(const std::string& path, Maddpg& maddpg) {
 Status RestoreCheckpointModel(const Checkpoint& checkpoint, Maddpg& maddpg) {
   std::vector<nn::Mlp*> networks = maddpg.Networks();
   const std::vector<NetworkState>& stored = checkpoint.trainer.networks;
-  IMBUE_RETURN_IF_ERROR(CheckNetworksFit(stored, networks));
+  IMBUE_RETURN_IF_ERROR(CheckNetworksFit(ViewOf(stored), networks));
   for (size_t k = 0; k < networks.size(); ++k) networks[k]->parameters() = stored[k].parameters;
   return OkStatus();
 }

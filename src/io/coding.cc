@@ -4,42 +4,54 @@
 
 namespace imbue {
 
+void ByteWriter::PutBytes(const void* data, size_t count) {
+  if (counting_) {
+    passed_ += count;
+    return;
+  }
+  if (sink_ && out_.size() + count > chunk_bytes_) {
+    Flush();
+    if (count >= chunk_bytes_) {
+      sink_({static_cast<const char*>(data), count});
+      passed_ += count;
+      return;
+    }
+  }
+  out_.append(static_cast<const char*>(data), count);
+}
+
+void ByteWriter::Flush() {
+  if (!sink_ || out_.empty()) return;
+  sink_(out_);
+  passed_ += out_.size();
+  out_.clear();
+}
+
 void ByteWriter::PutString(std::string_view text) {
   Put<uint64_t>(text.size());
   PutBytes(text.data(), text.size());
 }
 
-void ByteWriter::PutVector(const Eigen::VectorXf& v) {
-  Put<uint64_t>(static_cast<uint64_t>(v.size()));
-  PutBytes(v.data(), sizeof(float) * static_cast<size_t>(v.size()));
+void ByteWriter::PutFloats(std::span<const float> v) {
+  Put<uint64_t>(v.size());
+  PutBytes(v.data(), sizeof(float) * v.size());
 }
 
-void ByteWriter::PutDoubles(const std::vector<double>& v) {
+void ByteWriter::PutDoubles(std::span<const double> v) {
   Put<uint64_t>(v.size());
   PutBytes(v.data(), sizeof(double) * v.size());
 }
 
-void ByteWriter::PutMatrix(const Eigen::MatrixXf& m) {
-  Put<int64_t>(m.rows());
-  Put<int64_t>(m.cols());
-  PutBytes(m.data(), sizeof(float) * static_cast<size_t>(m.size()));
+void ByteWriter::PutMatrix(const float* data, int64_t rows, int64_t cols) {
+  Put<int64_t>(rows);
+  Put<int64_t>(cols);
+  PutBytes(data, sizeof(float) * static_cast<size_t>(rows * cols));
 }
 
 void ByteWriter::PutRng(const RngState& rng) {
   for (uint64_t word : rng.words) Put<uint64_t>(word);
   Put<double>(rng.spare_normal);
   Put<uint8_t>(rng.has_spare_normal ? 1 : 0);
-}
-
-void ByteWriter::BeginSection(const char* tag) {
-  PutBytes(tag, 4);
-  length_at_ = out_.size();
-  Put<uint64_t>(0);
-}
-
-void ByteWriter::EndSection() {
-  const uint64_t length = out_.size() - length_at_ - sizeof(uint64_t);
-  std::memcpy(&out_[length_at_], &length, sizeof(length));
 }
 
 std::string ByteReader::GetString(const char* what) {

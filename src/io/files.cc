@@ -65,41 +65,73 @@ RunDirectoryLock::~RunDirectoryLock() {
   ::close(fd_);
 }
 
-Status WriteFileAtomically(const std::string& path, std::string_view contents) {
-  const std::string temporary = TemporaryPath(path);
+StatusOr<std::unique_ptr<AtomicFileWriter>> AtomicFileWriter::Create(const std::string& path) {
+  std::string temporary = TemporaryPath(path);
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    return Status::Error(fmt::format("{}: cannot create: {}", temporary, std::strerror(errno)));
-  }
+  if (fd < 0) return Status::Error(fmt::format("{}: cannot create: {}", temporary, std::strerror(errno)));
+  return std::unique_ptr<AtomicFileWriter>(new AtomicFileWriter(path, std::move(temporary), fd));
+}
+
+AtomicFileWriter::~AtomicFileWriter() { Abandon(); }
+
+void AtomicFileWriter::Abandon() {
+  if (fd_ < 0) return;
+  ::close(fd_);
+  ::unlink(temporary_.c_str());
+  fd_ = -1;
+}
+
+void AtomicFileWriter::Append(std::string_view bytes) {
+  if (!failure_.ok() || fd_ < 0) return;
   size_t written = 0;
-  while (written < contents.size()) {
-    const ssize_t n = ::write(fd, contents.data() + written, contents.size() - written);
+  while (written < bytes.size()) {
+    const ssize_t n = ::write(fd_, bytes.data() + written, bytes.size() - written);
     if (n < 0) {
       if (errno == EINTR) continue;
-      const Status failed = Status::Error(fmt::format("{}: write failed: {}", temporary, std::strerror(errno)));
-      ::close(fd);
-      ::unlink(temporary.c_str());
-      return failed;
+      failure_ = Status::Error(fmt::format("{}: write failed: {}", temporary_, std::strerror(errno)));
+      return;
     }
     written += static_cast<size_t>(n);
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    const Status failed = Status::Error(fmt::format("{}: fsync failed: {}", temporary, std::strerror(errno)));
-    ::unlink(temporary.c_str());
+}
+
+Status AtomicFileWriter::Commit() {
+  if (fd_ < 0) return Status::Error(fmt::format("{}: already committed or abandoned", temporary_));
+  if (!failure_.ok()) {
+    Abandon();
+    return failure_;
+  }
+  const int fd = fd_;
+  fd_ = -1;
+  // Closed whether or not fsync succeeds: the descriptor is not leaked.
+  const bool synced = ::fsync(fd) == 0;
+  const int sync_error = errno;
+  const bool closed = ::close(fd) == 0;
+  if (!synced || !closed) {
+    const Status failed = Status::Error(
+        fmt::format("{}: {} failed: {}", temporary_, synced ? "close" : "fsync", std::strerror(synced ? errno : sync_error)));
+    ::unlink(temporary_.c_str());
     return failed;
   }
-  if (::rename(temporary.c_str(), path.c_str()) != 0) {
-    const Status failed = Status::Error(fmt::format("{}: cannot rename into place: {}", path, std::strerror(errno)));
-    ::unlink(temporary.c_str());
+  if (::rename(temporary_.c_str(), path_.c_str()) != 0) {
+    const Status failed = Status::Error(fmt::format("{}: cannot rename into place: {}", path_, std::strerror(errno)));
+    ::unlink(temporary_.c_str());
     return failed;
   }
-  const std::string directory = std::filesystem::path(path).parent_path().string();
+  const std::string directory = std::filesystem::path(path_).parent_path().string();
   const int dir_fd = ::open(directory.empty() ? "." : directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir_fd >= 0) {
     ::fsync(dir_fd);
     ::close(dir_fd);
   }
   return OkStatus();
+}
+
+Status WriteFileAtomically(const std::string& path, std::string_view contents) {
+  StatusOr<std::unique_ptr<AtomicFileWriter>> file = AtomicFileWriter::Create(path);
+  if (!file.ok()) return file.status();
+  (*file)->Append(contents);
+  return (*file)->Commit();
 }
 
 StatusOr<std::string> ReadFile(const std::string& path) {

@@ -36,13 +36,12 @@ void MeasureCheckpoint(const RunConfig& config, const Trainer& trainer, Training
   std::vector<double> seconds;
   for (int r = 0; r < 5; ++r) {
     const auto start = std::chrono::steady_clock::now();
-    Checkpoint checkpoint;
-    checkpoint.config_toml = RunConfigToToml(config);
-    trainer.CaptureState(&checkpoint.trainer);
-    const std::string bytes = SerializeCheckpoint(checkpoint);
-    if (!WriteFileAtomically(path, bytes).ok()) break;
+    const RunLog log;
+    const std::string config_toml = RunConfigToToml(config);
+    if (!SaveCheckpoint(path, CheckpointView{config_toml, trainer.ViewState(), log}).ok()) break;
     seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    result->checkpoint_bytes = static_cast<double>(bytes.size());
+    std::error_code ec;
+    result->checkpoint_bytes = static_cast<double>(std::filesystem::file_size(path, ec));
   }
   std::error_code ec;
   std::filesystem::remove_all(scratch, ec);

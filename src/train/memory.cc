@@ -69,11 +69,13 @@ MemoryEstimate EstimateTrainingMemory(const RunConfig& config) {
   // actor and critic keep each layer's activations and their gradients.
   const double per_column = transition + 3 * critic_input + n * (m + critic_input + 2 + 2 * h) + n * 2 * layers * h * 2;
   estimate.parts.push_back({"update batch and activations", "algo.batch_size", batch * per_column * kFloat});
-  // A checkpoint holds a copy of the state and its serialized bytes at once.
+  // Training writes its checkpoints from its own memory (a 1 MiB buffer
+  // aside); a resume holds the parsed copy of one beside the trainer it is
+  // restored into (and, before the trainer exists, the file's bytes too).
   const double state = 2 * parameters + 2 * parameters + capacity * transition;
-  estimate.parts.push_back({"checkpoint being written (a copy of the state and its bytes)",
+  estimate.parts.push_back({"checkpoint read back on resume (its parsed copy)",
                             capacity * transition > 4 * parameters ? "replay.capacity" : "algo.hidden_width",
-                            2 * state * kFloat});
+                            state * kFloat});
   return estimate;
 }
 

@@ -129,10 +129,8 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
     metrics.flush();
     log.wall_seconds =
         earlier_wall_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    Checkpoint checkpoint;
-    checkpoint.config_toml = config_toml;
-    trainer.CaptureState(&checkpoint.trainer);
-    checkpoint.log = log;
+    // Written from the trainer's own memory, copying nothing first.
+    const CheckpointView checkpoint{config_toml, trainer.ViewState(), log};
     // Never a checkpoint that resume or eval would then refuse: the older one
     // stays, and the run ends saying why.
     const Status readable = trainer.CheckState(checkpoint.trainer);
@@ -380,6 +378,8 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   StatusOr<std::unique_ptr<Trainer>> restored = RestoreCheckedTrainer(config, config_path, checkpoint, checkpoint_path);
   if (!restored.ok()) return restored.status();
   Trainer& trainer = **restored;
+  // Restored: the parsed copy of the state is not needed for the rest of the run.
+  checkpoint.trainer = TrainerState();
   RunLog& log = checkpoint.log;
   TrainOutcome outcome;
   outcome.resumed_from = trainer.iteration();

@@ -18,7 +18,41 @@ bool AllFinite(const float* values, Eigen::Index count) {
   return true;
 }
 
-Status CheckNetworksFit(const std::vector<NetworkState>& stored, const std::vector<nn::Mlp*>& networks) {
+MatrixView ViewOf(const Eigen::MatrixXf& matrix) { return {matrix.data(), matrix.rows(), matrix.cols()}; }
+
+std::vector<NetworkStateView> ViewOf(const std::vector<NetworkState>& networks) {
+  std::vector<NetworkStateView> views;
+  views.reserve(networks.size());
+  for (const NetworkState& network : networks) {
+    views.push_back({network.shape, {network.parameters.data(), static_cast<size_t>(network.parameters.size())}});
+  }
+  return views;
+}
+
+TrainerStateView ViewOf(const TrainerState& state) {
+  auto floats = [](const Eigen::VectorXf& v) { return std::span<const float>(v.data(), static_cast<size_t>(v.size())); };
+  TrainerStateView view;
+  view.networks = ViewOf(state.networks);
+  for (const OptimizerState& adam : state.optimizers) {
+    view.optimizers.push_back({adam.step, floats(adam.first_moment), floats(adam.second_moment)});
+  }
+  const ReplayState& replay = state.replay;
+  view.replay = {replay.capacity,          replay.size,          replay.next,
+                 ViewOf(replay.observations), ViewOf(replay.actions), ViewOf(replay.rewards),
+                 ViewOf(replay.next_observations), ViewOf(replay.next_arrived)};
+  view.noise_rng = state.noise_rng;
+  view.sample_rng = state.sample_rng;
+  view.env_kind = state.env_kind;
+  view.environments = state.environments;
+  view.environments_offset = state.environments_offset;
+  view.iteration = state.iteration;
+  view.env_steps = state.env_steps;
+  view.episodes = state.episodes;
+  view.episode_returns = state.episode_returns;
+  return view;
+}
+
+Status CheckNetworksFit(const std::vector<NetworkStateView>& stored, const std::vector<nn::Mlp*>& networks) {
   if (stored.size() != networks.size()) {
     return Status::Error(fmt::format("holds {} networks, the config describes {} ({} agents x 4)", stored.size(),
                          networks.size(), networks.size() / 4));
@@ -26,15 +60,16 @@ Status CheckNetworksFit(const std::vector<NetworkState>& stored, const std::vect
   for (size_t k = 0; k < networks.size(); ++k) {
     const nn::MlpShape& want = networks[k]->shape();
     const nn::MlpShape& have = stored[k].shape;
-    if (!(have == want) || stored[k].parameters.size() != networks[k]->num_parameters()) {
+    const auto have_parameters = static_cast<Eigen::Index>(stored[k].parameters.size());
+    if (!(have == want) || have_parameters != networks[k]->num_parameters()) {
       return Status::Error(fmt::format(
           "architecture mismatch: {} is {}->{}x{}->{} ({} parameters) in the checkpoint, the config describes "
           "{}->{}x{}->{} ({} parameters)",
           NetworkName(k), have.input, have.hidden_layers, have.hidden_width, have.output,
-          stored[k].parameters.size(), want.input, want.hidden_layers, want.hidden_width, want.output,
+          have_parameters, want.input, want.hidden_layers, want.hidden_width, want.output,
           networks[k]->num_parameters()));
     }
-    if (!AllFinite(stored[k].parameters.data(), stored[k].parameters.size())) {
+    if (!AllFinite(stored[k].parameters.data(), have_parameters)) {
       return Status::Error(fmt::format("{} holds a non-finite parameter", NetworkName(k)));
     }
   }

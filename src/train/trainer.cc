@@ -164,66 +164,97 @@ double Trainer::TestReturn(int episodes) {
   return total / episodes;
 }
 
-void Trainer::CaptureState(TrainerState* state) const {
+TrainerStateView Trainer::ViewState() const {
   const Maddpg& maddpg = *maddpg_;
-  const std::vector<const nn::Mlp*> networks = maddpg.Networks();
-  state->networks.resize(networks.size());
-  for (size_t k = 0; k < networks.size(); ++k) {
-    state->networks[k].shape = networks[k]->shape();
-    state->networks[k].parameters = networks[k]->parameters();
-  }
-  state->optimizers.resize(2 * static_cast<size_t>(maddpg.num_agents()));
+  auto floats = [](const Eigen::VectorXf& v) { return std::span<const float>(v.data(), static_cast<size_t>(v.size())); };
+  TrainerStateView view;
+  for (const nn::Mlp* network : maddpg.Networks()) view.networks.push_back({network->shape(), floats(network->parameters())});
   for (int i = 0; i < maddpg.num_agents(); ++i) {
     const MaddpgAgent& agent = maddpg.agent(i);
-    for (int role = 0; role < 2; ++role) {
-      const nn::Adam& adam = role == 0 ? agent.actor_optimizer : agent.critic_optimizer;
-      OptimizerState& out = state->optimizers[2 * i + role];
-      out.step = adam.step();
-      out.first_moment = adam.first_moment();
-      out.second_moment = adam.second_moment();
+    for (const nn::Adam* adam : {&agent.actor_optimizer, &agent.critic_optimizer}) {
+      view.optimizers.push_back({adam->step(), floats(adam->first_moment()), floats(adam->second_moment())});
     }
   }
-  ReplayState& replay = state->replay;
-  replay.capacity = replay_.capacity();
-  replay.size = replay_.size();
-  replay.next = replay_.next_slot();
-  replay.observations = replay_.observations().leftCols(replay.size);
-  replay.actions = replay_.actions().leftCols(replay.size);
-  replay.rewards = replay_.rewards().leftCols(replay.size);
-  replay.next_observations = replay_.next_observations().leftCols(replay.size);
-  replay.next_arrived = replay_.next_arrived().leftCols(replay.size);
-  state->noise_rng = noise_rng_.state();
-  state->sample_rng = sample_rng_.state();
+  // The filled columns [0, size) of a column-major matrix are its first size * rows floats.
+  const int size = replay_.size();
+  auto filled = [size](const Eigen::MatrixXf& m) { return MatrixView{m.data(), m.rows(), size}; };
+  view.replay = {replay_.capacity(),
+                 size,
+                 replay_.next_slot(),
+                 filled(replay_.observations()),
+                 filled(replay_.actions()),
+                 filled(replay_.rewards()),
+                 filled(replay_.next_observations()),
+                 filled(replay_.next_arrived())};
+  view.noise_rng = noise_rng_.state();
+  view.sample_rng = sample_rng_.state();
   ByteWriter environments;
   env_->Save(environments);
   test_env_->Save(environments);
-  state->env_kind = std::string(config_.env->kind());
-  state->environments = std::move(environments.bytes());
-  state->environments_offset = 0;
-  state->iteration = iteration_;
-  state->env_steps = env_steps_;
-  state->episodes = episodes_;
-  state->episode_returns = episode_returns_;
+  view.env_kind = config_.env->kind();
+  view.environments = std::move(environments.bytes());
+  view.iteration = iteration_;
+  view.env_steps = env_steps_;
+  view.episodes = episodes_;
+  view.episode_returns = episode_returns_;
+  return view;
 }
 
-StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state, bool make_environments) const {
+void Trainer::CaptureState(TrainerState* state) const {
+  const TrainerStateView view = ViewState();
+  state->networks.resize(view.networks.size());
+  for (size_t k = 0; k < view.networks.size(); ++k) {
+    state->networks[k].shape = view.networks[k].shape;
+    state->networks[k].parameters = Eigen::Map<const Eigen::VectorXf>(
+        view.networks[k].parameters.data(), static_cast<Eigen::Index>(view.networks[k].parameters.size()));
+  }
+  auto copy = [](std::span<const float> v) {
+    return Eigen::VectorXf(Eigen::Map<const Eigen::VectorXf>(v.data(), static_cast<Eigen::Index>(v.size())));
+  };
+  state->optimizers.clear();
+  for (const OptimizerStateView& adam : view.optimizers) {
+    state->optimizers.push_back({adam.step, copy(adam.first_moment), copy(adam.second_moment)});
+  }
+  ReplayState& replay = state->replay;
+  replay.capacity = view.replay.capacity;
+  replay.size = view.replay.size;
+  replay.next = view.replay.next;
+  std::vector<Eigen::MatrixXf*> into = {&replay.observations, &replay.actions, &replay.rewards,
+                                        &replay.next_observations, &replay.next_arrived};
+  const std::vector<MatrixView> from = view.replay.matrices();
+  for (size_t k = 0; k < into.size(); ++k) {
+    *into[k] = Eigen::Map<const Eigen::MatrixXf>(from[k].data, from[k].rows, from[k].cols);
+  }
+  state->noise_rng = view.noise_rng;
+  state->sample_rng = view.sample_rng;
+  state->env_kind = std::string(view.env_kind);
+  state->environments = view.environments;
+  state->environments_offset = 0;
+  state->iteration = view.iteration;
+  state->env_steps = view.env_steps;
+  state->episodes = view.episodes;
+  state->episode_returns.assign(view.episode_returns.begin(), view.episode_returns.end());
+}
+
+StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerStateView& state, bool make_environments) const {
   const int n = config_.num_agents();
   const std::vector<nn::Mlp*> networks = maddpg_->Networks();
-  const ReplayState& replay = state.replay;
+  const ReplayStateView& replay = state.replay;
   IMBUE_RETURN_IF_ERROR(CheckNetworksFit(state.networks, networks));
   if (state.optimizers.size() != 2 * static_cast<size_t>(n)) {
     return Status::Error(fmt::format("holds {} optimizers, the config describes {}", state.optimizers.size(), 2 * n));
   }
   for (size_t k = 0; k < state.optimizers.size(); ++k) {
-    const OptimizerState& adam = state.optimizers[k];
-    const Eigen::Index size = networks[4 * (k / 2) + k % 2]->num_parameters();
+    const OptimizerStateView& adam = state.optimizers[k];
+    const auto size = static_cast<size_t>(networks[4 * (k / 2) + k % 2]->num_parameters());
     const std::string name = NetworkName(4 * (k / 2) + k % 2) + " optimizer";
     if (adam.first_moment.size() != size || adam.second_moment.size() != size) {
       return Status::Error(fmt::format("{} holds moments of {} and {} entries, its network has {} parameters", name,
                            adam.first_moment.size(), adam.second_moment.size(), size));
     }
-    if (adam.step < 0 || !AllFinite(adam.first_moment.data(), size) || !AllFinite(adam.second_moment.data(), size) ||
-        (adam.second_moment.array() < 0).any()) {
+    const auto count = static_cast<Eigen::Index>(size);
+    if (adam.step < 0 || !AllFinite(adam.first_moment.data(), count) || !AllFinite(adam.second_moment.data(), count) ||
+        std::any_of(adam.second_moment.begin(), adam.second_moment.end(), [](float v) { return v < 0; })) {
       return Status::Error(fmt::format("{} holds a negative step count, a non-finite moment or a negative second moment", name));
     }
     // Adam increments its step on every update: a count beyond what this run can make would overflow.
@@ -238,8 +269,8 @@ StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state,
     return Status::Error(fmt::format("replay buffer: capacity {}, size {}, next slot {} do not fit replay.capacity = {}",
                          replay.capacity, replay.size, replay.next, replay_.capacity()));
   }
-  auto fits = [&](const Eigen::MatrixXf& m, const Eigen::MatrixXf& like) {
-    return m.rows() == like.rows() && m.cols() == replay.size;
+  auto fits = [&](const MatrixView& m, const Eigen::MatrixXf& like) {
+    return m.rows == like.rows() && m.cols == replay.size;
   };
   if (!fits(replay.observations, replay_.observations()) || !fits(replay.actions, replay_.actions()) ||
       !fits(replay.rewards, replay_.rewards()) || !fits(replay.next_observations, replay_.next_observations()) ||
@@ -247,9 +278,8 @@ StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state,
     return Status::Error(fmt::format("replay buffer: its matrices do not have the config's rows ({} agents) and {} columns", n,
                          replay.size));
   }
-  for (const Eigen::MatrixXf* m : {&replay.observations, &replay.actions, &replay.rewards, &replay.next_observations,
-                                   &replay.next_arrived}) {
-    if (!AllFinite(m->data(), m->size())) {
+  for (const MatrixView& m : replay.matrices()) {
+    if (!AllFinite(m.data, m.size())) {
       return Status::Error("replay buffer: holds a non-finite value");
     }
   }
@@ -289,12 +319,12 @@ StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerState& state,
   return parts;
 }
 
-Status Trainer::CheckState(const TrainerState& state) const {
+Status Trainer::CheckState(const TrainerStateView& state) const {
   return CheckedState(state, /*make_environments=*/false).status();
 }
 
 Status Trainer::RestoreState(const TrainerState& state) {
-  StatusOr<CheckedParts> checked = CheckedState(state, /*make_environments=*/true);
+  StatusOr<CheckedParts> checked = CheckedState(ViewOf(state), /*make_environments=*/true);
   if (!checked.ok()) return checked.status();
   const int n = config_.num_agents();
   std::vector<nn::Mlp*> networks = maddpg_->Networks();

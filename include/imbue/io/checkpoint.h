@@ -57,6 +57,18 @@ struct Checkpoint {
   uint32_t format_version = kCheckpointVersion;  // As read; always kCheckpointVersion when writing.
 };
 
+// A checkpoint to write, borrowed from whoever holds its parts: a live
+// trainer's state is written without being copied first.
+struct CheckpointView {
+  std::string_view config_toml;
+  TrainerStateView trainer;
+  const RunLog& log;
+};
+
+// How much SaveCheckpoint gathers before each write(2). Arrays at least this
+// large are written straight from where they lie.
+inline constexpr size_t kCheckpointChunkBytes = size_t{1} << 20;
+
 uint64_t CheckpointHash(std::string_view bytes);
 
 std::string SerializeCheckpoint(const Checkpoint& checkpoint);
@@ -67,6 +79,12 @@ std::string SerializeCheckpoint(const Checkpoint& checkpoint);
 // verify_checksum = false exists for the fuzzer, to reach the parsing behind it.
 Status ParseCheckpoint(std::string_view bytes, Checkpoint* checkpoint, bool verify_checksum = true);
 
+// Writes the bytes SerializeCheckpoint would make, streamed through a
+// kCheckpointChunkBytes buffer (chunk_bytes, for tests) rather than built whole
+// in memory, atomically (io/files.h). On failure the Status names the file,
+// which keeps its old contents.
+Status SaveCheckpoint(const std::string& path, const CheckpointView& checkpoint,
+                      size_t chunk_bytes = kCheckpointChunkBytes);
 Status SaveCheckpoint(const std::string& path, const Checkpoint& checkpoint);
 // Errors are prefixed with the path.
 Status LoadCheckpoint(const std::string& path, Checkpoint* checkpoint);

@@ -6,6 +6,8 @@
 
 #include <cstdint>
 #include <cstring>
+#include <functional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -19,32 +21,63 @@ namespace imbue {
 
 class ByteWriter {
  public:
+  // Hands the bytes on in pieces as they come: a large file is written
+  // without ever being whole in memory.
+  using Sink = std::function<void(std::string_view)>;
+
+  // Collects every byte in bytes().
+  ByteWriter() = default;
+  // Passes the bytes to sink whenever more than chunk_bytes have gathered; a
+  // block of at least chunk_bytes goes to it straight from the caller's memory.
+  ByteWriter(Sink sink, size_t chunk_bytes) : sink_(std::move(sink)), chunk_bytes_(chunk_bytes) {}
+  // Keeps nothing and only counts: how long a section's payload will be.
+  static ByteWriter Counting() {
+    ByteWriter counter;
+    counter.counting_ = true;
+    return counter;
+  }
+
   template <class T>
   void Put(T value) {
     char bytes[sizeof(T)];
     std::memcpy(bytes, &value, sizeof(T));
-    out_.append(bytes, sizeof(T));
+    PutBytes(bytes, sizeof(T));
   }
-  void PutBytes(const void* data, size_t count) { out_.append(static_cast<const char*>(data), count); }
+  void PutBytes(const void* data, size_t count);
   void PutString(std::string_view text);
-  void PutVector(const Eigen::VectorXf& v);
-  void PutDoubles(const std::vector<double>& v);
-  void PutMatrix(const Eigen::MatrixXf& m);
+  void PutFloats(std::span<const float> v);  // Coded as a vector.
+  void PutVector(const Eigen::VectorXf& v) { PutFloats({v.data(), static_cast<size_t>(v.size())}); }
+  void PutDoubles(std::span<const double> v);
+  void PutMatrix(const float* data, int64_t rows, int64_t cols);
+  void PutMatrix(const Eigen::MatrixXf& m) { PutMatrix(m.data(), m.rows(), m.cols()); }
   void PutRng(const RngState& rng);
-
-  // A section: a 4-character tag, a u64 payload length, the payload.
-  void BeginSection(const char* tag);
-  void EndSection();
-
+  // A section: a 4-character tag, a u64 payload length, the payload, which
+  // put_payload(ByteWriter&) writes. It runs twice, first into a counter, so
+  // that the length precedes the payload even when the bytes before it have
+  // already gone to the sink.
+  template <class PutPayload>
+  void PutSection(const char* tag, const PutPayload& put_payload) {
+    ByteWriter counter = Counting();
+    put_payload(counter);
+    PutBytes(tag, 4);
+    Put<uint64_t>(counter.position());
+    put_payload(*this);
+  }
+  // Hands what has gathered to the sink (nothing to do without one).
+  void Flush();
   // Room for count more bytes, so that a large file is built without the
   // string's doublings (each holds the old and the new buffer at once).
   void Reserve(size_t count) { out_.reserve(out_.size() + count); }
-  std::string& bytes() { return out_; }
-  size_t size() const { return out_.size(); }
+  std::string& bytes() { return out_; }  // Without a sink: every byte put.
+  // Every byte put so far, including those handed to the sink.
+  uint64_t position() const { return passed_ + out_.size(); }
 
  private:
   std::string out_;
-  size_t length_at_ = 0;
+  Sink sink_;
+  size_t chunk_bytes_ = 0;
+  uint64_t passed_ = 0;  // Counted, or handed to the sink.
+  bool counting_ = false;
 };
 
 // Reads one payload. Every read is bounds-checked; the first failure records

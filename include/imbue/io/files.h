@@ -15,6 +15,32 @@ namespace imbue {
 // On failure the Status names the file; no temporary file is left behind.
 Status WriteFileAtomically(const std::string& path, std::string_view contents);
 
+// WriteFileAtomically for contents written piece by piece, too large to be
+// held whole: Append as they come, then Commit. Until Commit succeeds the
+// target keeps its old contents; destroyed uncommitted, the temporary goes.
+class AtomicFileWriter {
+ public:
+  // Creates the temporary file, or says why it cannot.
+  static StatusOr<std::unique_ptr<AtomicFileWriter>> Create(const std::string& path);
+  ~AtomicFileWriter();
+  AtomicFileWriter(const AtomicFileWriter&) = delete;
+  AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
+
+  // The first failure is kept (later appends do nothing) and Commit returns it.
+  void Append(std::string_view bytes);
+  // fsync, rename over the target, fsync of the directory.
+  Status Commit();
+
+ private:
+  AtomicFileWriter(std::string path, std::string temporary, int fd)
+      : path_(std::move(path)), temporary_(std::move(temporary)), fd_(fd) {}
+  void Abandon();  // Closes and removes the temporary file.
+  std::string path_;
+  std::string temporary_;
+  int fd_;
+  Status failure_;
+};
+
 // The temporary file WriteFileAtomically writes path through: path.tmp.PID, so
 // that two processes never write the same one.
 std::string TemporaryPath(const std::string& path);

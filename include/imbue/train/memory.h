@@ -3,8 +3,8 @@
 // anything is allocated, so that a config that cannot fit is refused naming
 // the key that sizes it rather than ending in std::bad_alloc or the kernel's
 // OOM killer hours in. The estimate covers what grows with the config
-// (networks, optimizer moments, replay, update buffers, the checkpoint being
-// written); the binary's own few tens of MB are not in it. Its accuracy is
+// (networks, optimizer moments, replay, update buffers, the checkpoint a
+// resume reads back); the binary's own few tens of MB are not in it. Its accuracy is
 // measured against peak resident memory in tests/memory_test.cc.
 
 #include <string>

@@ -4,7 +4,9 @@
 // directory capture and restore. Nothing here knows about bytes on disk.
 
 #include <cstdint>
+#include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -56,6 +58,59 @@ struct TrainerState {
   std::vector<double> episode_returns;  // Per agent, of the running episode.
 };
 
+// The same state borrowed from whoever holds it (a live Trainer, or a
+// TrainerState), so that a checkpoint is checked and written straight from
+// the memory training uses: a copy of a wide run's state is tens of MB, made
+// only to be written and dropped. Valid while the holder is unchanged.
+struct MatrixView {  // Column-major.
+  const float* data = nullptr;
+  int64_t rows = 0;
+  int64_t cols = 0;
+  int64_t size() const { return rows * cols; }
+};
+
+struct NetworkStateView {
+  nn::MlpShape shape;
+  std::span<const float> parameters;
+};
+
+struct OptimizerStateView {
+  int64_t step = 0;
+  std::span<const float> first_moment;
+  std::span<const float> second_moment;
+};
+
+struct ReplayStateView {
+  int capacity = 0;
+  int size = 0;
+  int next = 0;
+  MatrixView observations, actions, rewards, next_observations, next_arrived;
+  // In ReplayState's (and the checkpoint's) order.
+  std::vector<MatrixView> matrices() const {
+    return {observations, actions, rewards, next_observations, next_arrived};
+  }
+};
+
+struct TrainerStateView {
+  std::vector<NetworkStateView> networks;
+  std::vector<OptimizerStateView> optimizers;
+  ReplayStateView replay;
+  RngState noise_rng;
+  RngState sample_rng;
+  std::string_view env_kind;
+  // Owned: a live environment writes its bytes (MultiAgentEnv::Save) on demand.
+  std::string environments;
+  size_t environments_offset = 0;
+  int64_t iteration = 0;
+  int64_t env_steps = 0;
+  int64_t episodes = 0;
+  std::span<const double> episode_returns;
+};
+
+MatrixView ViewOf(const Eigen::MatrixXf& matrix);
+std::vector<NetworkStateView> ViewOf(const std::vector<NetworkState>& networks);
+TrainerStateView ViewOf(const TrainerState& state);
+
 // What the run directory has accumulated: the metrics.csv text so far and what
 // summary.json is computed from.
 struct RunLog {
@@ -83,6 +138,6 @@ bool AllFinite(const float* values, Eigen::Index count);
 // Whether stored networks can be loaded into `networks`: the same count, each
 // with the same shape and parameter count, and every parameter finite. On
 // failure the Status names the first network that does not fit and both shapes.
-Status CheckNetworksFit(const std::vector<NetworkState>& stored, const std::vector<nn::Mlp*>& networks);
+Status CheckNetworksFit(const std::vector<NetworkStateView>& stored, const std::vector<nn::Mlp*>& networks);
 
 }  // namespace imbue

@@ -67,7 +67,10 @@ class Trainer {
   // drawn from the testing stream.
   double TestReturn(int episodes);
 
-  // Everything that determines the rest of the run (train/state.h).
+  // Everything that determines the rest of the run (train/state.h), in place:
+  // valid until the next RunIteration, RestoreState or TestReturn.
+  TrainerStateView ViewState() const;
+  // The same, copied.
   void CaptureState(TrainerState* state) const;
   // Checks every part of the state against this trainer's config (network
   // shapes, sizes, counters, the environments' own checks) before changing
@@ -80,7 +83,7 @@ class Trainer {
   // left out: they come from the environment's Save, and checking them would
   // make two environments per checkpoint (for a Python one, two calls of the
   // user's factory).
-  Status CheckState(const TrainerState& state) const;
+  Status CheckState(const TrainerStateView& state) const;
 
   int iteration() const { return iteration_; }
   int64_t env_steps() const { return env_steps_; }
@@ -100,7 +103,7 @@ class Trainer {
     std::unique_ptr<MultiAgentEnv> env, test_env;
     Rng noise, sample;
   };
-  StatusOr<CheckedParts> CheckedState(const TrainerState& state, bool make_environments) const;
+  StatusOr<CheckedParts> CheckedState(const TrainerStateView& state, bool make_environments) const;
   std::unique_ptr<Maddpg> maddpg_;
   ReplayBuffer replay_;
   Rng noise_rng_;
