@@ -83,15 +83,15 @@ using ChooseActions = std::function<void(const MultiAgentEnv& env, std::vector<i
 Characterization Run(const ChooseActions& choose, const std::vector<std::vector<double>>& priors,
                      const EnvDefinition& env_definition, MultiAgentEnv& env, const EvaluationOptions& options);
 
-// A new environment of the distribution options name.
-std::unique_ptr<MultiAgentEnv> MakeEnv(const EnvDefinition& env_definition, const EvaluationOptions& options) {
+}  // namespace
+
+std::unique_ptr<MultiAgentEnv> MakeEvaluationEnv(const EnvDefinition& env_definition,
+                                                 const EvaluationOptions& options) {
   return options.training_distribution ? env_definition.Make() : env_definition.MakeForEvaluation();
 }
 
-}  // namespace
-
 Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, const EvaluationOptions& options) {
-  return Characterize(maddpg, env_definition, *MakeEnv(env_definition, options), options);
+  return Characterize(maddpg, env_definition, *MakeEvaluationEnv(env_definition, options), options);
 }
 
 Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, MultiAgentEnv& env,
@@ -125,7 +125,7 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
           distributions.setConstant(m, spec.num_agents, 1.0f / static_cast<float>(m));
           for (int& a : actions) a = static_cast<int>(sampler.UniformInt(static_cast<uint64_t>(m)));
         },
-        priors, env_definition, *MakeEnv(env_definition, options), options);
+        priors, env_definition, *MakeEvaluationEnv(env_definition, options), options);
   }
   if (options.policy == PolicyMode::kScripted) {
     const ScriptedPolicy scripted = env_definition.MakeScriptedPolicy();
@@ -138,7 +138,7 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
           distributions.setZero(m, spec.num_agents);
           for (int i = 0; i < spec.num_agents; ++i) distributions(actions[i], i) = 1.0f;
         },
-        priors, env_definition, *MakeEnv(env_definition, options), options);
+        priors, env_definition, *MakeEvaluationEnv(env_definition, options), options);
   }
   return Status::Error(fmt::format("a baseline policy is random or scripted, not {}", PolicyModeName(options.policy)));
 }

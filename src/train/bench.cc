@@ -144,7 +144,7 @@ std::string FormatTrainingBenchmarks(const std::vector<TrainingBenchmark>& resul
          "on all the threads the run may use, "
          "'share' the update's fraction of it; 'full run' = the mean s/iter (test episodes included) x the config's "
          "iterations;\n"
-         "'ckpt' is one whole checkpoint (capture, serialize, write, fsync, rename), median of 5\n";
+         "'ckpt' is one whole checkpoint (streamed from the trainer's memory, written, fsynced, renamed), median of 5\n";
   for (const TrainingBenchmark& r : results) {
     out += fmt::format("{}: its checkpoints add {:.1f}% to the full run\n", r.name, 100.0 * r.checkpoint_overhead);
   }

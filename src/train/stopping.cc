@@ -50,7 +50,7 @@ StopChecker::StopChecker(const RunConfig& config)
 StopCheck StopChecker::Run(Maddpg& maddpg, int64_t iteration) {
   const auto start = std::chrono::steady_clock::now();
   // Timed with the rest: the first check's seconds count making the environment.
-  if (!env_) env_ = config_.env->Make();
+  if (!env_) env_ = MakeEvaluationEnv(*config_.env, options_);
   const Characterization measured = Characterize(maddpg, *config_.env, *env_, options_);
   StopCheck check = Judge(measured, iteration);
   check.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

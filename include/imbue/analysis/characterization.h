@@ -99,8 +99,12 @@ struct EvaluationOptions {
 // Runs options.episodes episodes of env_definition's environment, reseeded
 // from options.seed, with maddpg's policy (options.policy argmax or sample).
 Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definition, const EvaluationOptions& options);
+// A new environment of the distribution options name: env_definition's Make
+// where options.training_distribution, MakeForEvaluation otherwise.
+std::unique_ptr<MultiAgentEnv> MakeEvaluationEnv(const EnvDefinition& env_definition,
+                                                 const EvaluationOptions& options);
 // The same on env, an environment of env_definition's that the caller made
-// (Make or MakeForEvaluation: options.training_distribution is not read) and
+// (MakeEvaluationEnv: options.training_distribution is not read here) and
 // may keep for the next call: one that characterizes again and again (the
 // stopping rule's check) then runs the environment's factory, a Python
 // environment's user code, once. Reset(options.seed) comes first, so the

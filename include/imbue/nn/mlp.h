@@ -156,25 +156,8 @@ class BasicMlp {
   // x: [input, B]; y: [output, B].
   template <class X>
   void Infer(const X& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b) const {
-    const MatrixS* in = nullptr;
-    for (int k = 0; k < num_layers(); ++k) {
-      MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
-      out.resize(layers_[k].out, x.cols());
-      const auto layer = [&](const auto& input) {
-        if (k < num_layers() - 1) {
-          LinearReluForward(weights(k), bias(k), input, out);
-        } else {
-          LinearForward(weights(k), bias(k), input, out);
-          ActivateOutput(out);
-        }
-      };
-      if (k == 0) {
-        layer(x);
-      } else {
-        layer(*in);
-      }
-      in = &out;
-    }
+    InferEachLayer(x, y, scratch_a, scratch_b,
+                   [this](int k, const auto& input, MatrixS& out) { ComputeLayer(k, input, out); });
   }
 
   // Packs this network's weights into packed unless it already holds this
@@ -202,24 +185,16 @@ class BasicMlp {
     if (packed.version != version_ || x.cols() != 1) {
       throw std::invalid_argument("InferBf16: weights packed from another version, or more than one column");
     }
-    const MatrixS* in = &x;
-    for (int k = 0; k < num_layers(); ++k) {
-      MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
-      out.resize(layers_[k].out, 1);
-      const bool hidden = k < num_layers() - 1;
-      if (packed.layers[k].rows > 0) {
-        Epilogue epilogue;
-        epilogue.bias = bias(k).data();
-        epilogue.relu = hidden;
-        Bf16MatrixVector(packed.layers[k], in->data(), out.data(), epilogue);
-      } else if (hidden) {
-        LinearReluForward(weights(k), bias(k), *in, out);
-      } else {
-        LinearForward(weights(k), bias(k), *in, out);
+    InferEachLayer(x, y, scratch_a, scratch_b, [&](int k, const MatrixS& input, MatrixS& out) {
+      if (packed.layers[k].rows == 0) {
+        ComputeLayer(k, input, out);
+        return;
       }
-      if (!hidden) ActivateOutput(out);
-      in = &out;
-    }
+      Epilogue epilogue;
+      epilogue.bias = bias(k).data();
+      epilogue.relu = k < num_layers() - 1;
+      Bf16MatrixVector(packed.layers[k], input.data(), out.data(), epilogue);
+    });
   }
 
   // One column x [input, 1] as an agent acting sees it: through InferBf16
@@ -271,6 +246,35 @@ class BasicMlp {
   };
 
   Eigen::Index WeightCount(int k) const { return static_cast<Eigen::Index>(layers_[k].in) * layers_[k].out; }
+  // Layer k of an inference from input into out (sized): its bias and, for a
+  // hidden layer, the ReLU.
+  template <class In>
+  void ComputeLayer(int k, const In& input, MatrixS& out) const {
+    if (k < num_layers() - 1) {
+      LinearReluForward(weights(k), bias(k), input, out);
+    } else {
+      LinearForward(weights(k), bias(k), input, out);
+    }
+  }
+  // The layer loop of Infer and InferBf16, which differ only in how a layer
+  // is computed: compute(k, input, out) does layer k, and the output
+  // activation follows the last. Hidden outputs alternate between the scratch
+  // buffers.
+  template <class X, class Compute>
+  void InferEachLayer(const X& x, MatrixS& y, MatrixS& scratch_a, MatrixS& scratch_b, const Compute& compute) const {
+    const MatrixS* in = nullptr;
+    for (int k = 0; k < num_layers(); ++k) {
+      MatrixS& out = (k == num_layers() - 1) ? y : (k % 2 == 0 ? scratch_a : scratch_b);
+      out.resize(layers_[k].out, x.cols());
+      if (k == 0) {
+        compute(k, x, out);
+      } else {
+        compute(k, *in, out);
+      }
+      if (k == num_layers() - 1) ActivateOutput(out);
+      in = &out;
+    }
+  }
   // weights(k) and bias(k) for the passes themselves, which change nothing
   // (Forward, Infer) or only the gradients (Backward): no new version.
   MatrixMap WeightsView(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
