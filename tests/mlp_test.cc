@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <utility>
 
 #include <gtest/gtest.h>
 
@@ -188,6 +189,59 @@ TEST(Mlp, BackwardAccumulatesAndCanSkipParameterGradients) {
   mlp.Backward(g, /*accumulate_parameter_gradients=*/false, &dx);
   EXPECT_EQ(mlp.gradients(), Eigen::VectorXd::Zero(mlp.num_parameters()));
   EXPECT_GT(dx.cwiseAbs().maxCoeff(), 0.0);
+}
+
+// ZeroGradients is deferred to the next Backward that computes parameter
+// gradients, which writes them; every way of looking at the gradients in
+// between still sees zeros, and what is written there first is added to.
+TEST(Mlp, DeferredZeroingReadsAsZeroedWhateverComesNext) {
+  Rng rng(9);
+  MlpD mlp({2, 4, 2, 1, OutputActivation::kIdentity}, rng);
+  const Md x = RandomMatrix(2, 3, 43);
+  const Md g = RandomMatrix(1, 3, 44);
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  const Eigen::VectorXd once = mlp.gradients();
+  ASSERT_GT(once.cwiseAbs().maxCoeff(), 0.0);
+
+  // Read before any Backward: zeros, through each accessor.
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  mlp.ZeroGradients();
+  EXPECT_EQ(std::as_const(mlp).gradients(), Eigen::VectorXd::Zero(mlp.num_parameters()));
+  mlp.ZeroGradients();
+  EXPECT_EQ(mlp.weight_gradients(0).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(mlp.bias_gradients(1).cwiseAbs().maxCoeff(), 0.0);
+
+  // Zeroed, then one Backward: exactly its gradients, though earlier ones were there.
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  mlp.ZeroGradients();
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  EXPECT_EQ(mlp.gradients(), once);
+
+  // Zeroed, then written through an accessor, then a Backward: added to what was written.
+  mlp.ZeroGradients();
+  mlp.gradients()(0) = 5.0;
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  EXPECT_EQ(mlp.gradients()(0), 5.0 + once(0));
+  EXPECT_EQ(mlp.gradients().tail(mlp.num_parameters() - 1), once.tail(mlp.num_parameters() - 1));
+
+  // Zeroed, then a Backward without parameter gradients, then one with: its gradients alone.
+  mlp.ZeroGradients();
+  Md dx;
+  mlp.Forward(x);
+  mlp.Backward(g, false, &dx);
+  mlp.Forward(x);
+  mlp.Backward(g, true, nullptr);
+  EXPECT_EQ(mlp.gradients(), once);
+
+  // A copy made while zeroing is pending is zeroed too.
+  mlp.ZeroGradients();
+  const MlpD copy = mlp;
+  EXPECT_EQ(copy.gradients(), Eigen::VectorXd::Zero(mlp.num_parameters()));
 }
 
 TEST(SoftUpdate, MixesSourceIntoTarget) {

@@ -37,11 +37,15 @@ void LinearForward(const W& w, const B& b, const X& x, Y&& y) {
   y.colwise() += b;
 }
 
-// dW += dy x^T; db += rowsum(dy)
+// dW += dy x^T; db += rowsum(dy). With add false, = instead of +=.
 template <class DY, class X, class DW, class DB>
-void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db) {
-  Multiply(dy, Op::kPlain, x, Op::kTransposed, dw, /*accumulate=*/true, ProductRole::kWeightGradient);
-  db.noalias() += dy.rowwise().sum();
+void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db, bool add = true) {
+  Multiply(dy, Op::kPlain, x, Op::kTransposed, dw, /*accumulate=*/add, ProductRole::kWeightGradient);
+  if (add) {
+    db.noalias() += dy.rowwise().sum();
+  } else {
+    db.noalias() = dy.rowwise().sum();
+  }
 }
 
 // dx = W^T dy

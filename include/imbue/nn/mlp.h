@@ -93,8 +93,15 @@ class BasicMlp {
   }
   const VectorS& parameters() const { return parameters_; }
   uint64_t parameter_version() const { return version_; }
-  VectorS& gradients() { return gradients_; }
-  const VectorS& gradients() const { return gradients_; }
+  // dLoss/dtheta, summed over the Backward calls since ZeroGradients.
+  VectorS& gradients() {
+    ApplyPendingZero();
+    return gradients_;
+  }
+  const VectorS& gradients() const {
+    ApplyPendingZero();
+    return gradients_;
+  }
   int num_layers() const { return static_cast<int>(layers_.size()); }
 
   // Layer k's weights [out, in] and bias [out], as views of the flat storage.
@@ -112,10 +119,20 @@ class BasicMlp {
   Eigen::Map<const VectorS> bias(int k) const {
     return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out};
   }
-  MatrixMap weight_gradients(int k) { return {gradients_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
-  VectorMap bias_gradients(int k) { return {gradients_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
+  MatrixMap weight_gradients(int k) {
+    ApplyPendingZero();
+    return WeightGradientsView(k);
+  }
+  VectorMap bias_gradients(int k) {
+    ApplyPendingZero();
+    return BiasGradientsView(k);
+  }
 
-  void ZeroGradients() { gradients_.setZero(); }
+  // Deferred: the next Backward that computes parameter gradients writes
+  // them rather than adding them to zeros, which saves a pass over the
+  // vector and the products' reads of it. An accessor that comes first
+  // zeroes them then. Either way gradients() reads as if zeroed here.
+  void ZeroGradients() { zero_pending_ = true; }
 
   // A softmax output over the allowed entries only (one flag per output):
   // the others are exactly 0 in every forward pass, and get no gradient.
@@ -223,9 +240,13 @@ class BasicMlp {
     } else {
       top = d_output;
     }
+    // Every layer's gradients are computed below: after a ZeroGradients
+    // they are written, not added.
+    const bool add = !zero_pending_;
+    if (accumulate_parameter_gradients) zero_pending_ = false;
     for (int k = num_layers() - 1; k >= 0; --k) {
       if (accumulate_parameter_gradients) {
-        LinearBackwardParams(deltas_[k], activations_[k], weight_gradients(k), bias_gradients(k));
+        LinearBackwardParams(deltas_[k], activations_[k], WeightGradientsView(k), BiasGradientsView(k), add);
       }
       if (k == 0) {
         if (d_input != nullptr) LinearBackwardInput(WeightsView(0), deltas_[0], *d_input);
@@ -277,6 +298,15 @@ class BasicMlp {
   }
   // weights(k) and bias(k) for the passes themselves, which change nothing
   // (Forward, Infer) or only the gradients (Backward): no new version.
+  MatrixMap WeightGradientsView(int k) {
+    return {gradients_.data() + layers_[k].offset, layers_[k].out, layers_[k].in};
+  }
+  VectorMap BiasGradientsView(int k) { return {gradients_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
+  void ApplyPendingZero() const {
+    if (!zero_pending_) return;
+    gradients_.setZero();
+    zero_pending_ = false;
+  }
   MatrixMap WeightsView(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
   VectorMap BiasView(int k) { return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
 
@@ -293,7 +323,9 @@ class BasicMlp {
   MlpShape shape_;
   std::vector<Layer> layers_;
   VectorS parameters_;
-  VectorS gradients_;
+  // Mutable for ApplyPendingZero: a const reader sees the zeros it is owed.
+  mutable VectorS gradients_;
+  mutable bool zero_pending_ = false;
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
   std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
   std::vector<uint8_t> output_allowed_;  // SetOutputMask's; empty: all allowed.
