@@ -24,17 +24,16 @@ std::vector<NetworkStateView> ViewOf(const std::vector<NetworkState>& networks) 
   std::vector<NetworkStateView> views;
   views.reserve(networks.size());
   for (const NetworkState& network : networks) {
-    views.push_back({network.shape, {network.parameters.data(), static_cast<size_t>(network.parameters.size())}});
+    views.push_back({network.shape, FloatsOf(network.parameters)});
   }
   return views;
 }
 
 TrainerStateView ViewOf(const TrainerState& state) {
-  auto floats = [](const Eigen::VectorXf& v) { return std::span<const float>(v.data(), static_cast<size_t>(v.size())); };
   TrainerStateView view;
   view.networks = ViewOf(state.networks);
   for (const OptimizerState& adam : state.optimizers) {
-    view.optimizers.push_back({adam.step, floats(adam.first_moment), floats(adam.second_moment)});
+    view.optimizers.push_back({adam.step, FloatsOf(adam.first_moment), FloatsOf(adam.second_moment)});
   }
   const ReplayState& replay = state.replay;
   view.replay = {replay.capacity,          replay.size,          replay.next,

@@ -166,13 +166,12 @@ double Trainer::TestReturn(int episodes) {
 
 TrainerStateView Trainer::ViewState() const {
   const Maddpg& maddpg = *maddpg_;
-  auto floats = [](const Eigen::VectorXf& v) { return std::span<const float>(v.data(), static_cast<size_t>(v.size())); };
   TrainerStateView view;
-  for (const nn::Mlp* network : maddpg.Networks()) view.networks.push_back({network->shape(), floats(network->parameters())});
+  for (const nn::Mlp* network : maddpg.Networks()) view.networks.push_back({network->shape(), FloatsOf(network->parameters())});
   for (int i = 0; i < maddpg.num_agents(); ++i) {
     const MaddpgAgent& agent = maddpg.agent(i);
     for (const nn::Adam* adam : {&agent.actor_optimizer, &agent.critic_optimizer}) {
-      view.optimizers.push_back({adam->step(), floats(adam->first_moment()), floats(adam->second_moment())});
+      view.optimizers.push_back({adam->step(), FloatsOf(adam->first_moment()), FloatsOf(adam->second_moment())});
     }
   }
   // The filled columns [0, size) of a column-major matrix are its first size * rows floats.
@@ -205,23 +204,19 @@ void Trainer::CaptureState(TrainerState* state) const {
   state->networks.resize(view.networks.size());
   for (size_t k = 0; k < view.networks.size(); ++k) {
     state->networks[k].shape = view.networks[k].shape;
-    state->networks[k].parameters = Eigen::Map<const Eigen::VectorXf>(
-        view.networks[k].parameters.data(), static_cast<Eigen::Index>(view.networks[k].parameters.size()));
+    state->networks[k].parameters = VectorOf(view.networks[k].parameters);
   }
-  auto copy = [](std::span<const float> v) {
-    return Eigen::VectorXf(Eigen::Map<const Eigen::VectorXf>(v.data(), static_cast<Eigen::Index>(v.size())));
-  };
   state->optimizers.clear();
   for (const OptimizerStateView& adam : view.optimizers) {
-    state->optimizers.push_back({adam.step, copy(adam.first_moment), copy(adam.second_moment)});
+    state->optimizers.push_back({adam.step, VectorOf(adam.first_moment), VectorOf(adam.second_moment)});
   }
   ReplayState& replay = state->replay;
   replay.capacity = view.replay.capacity;
   replay.size = view.replay.size;
   replay.next = view.replay.next;
-  std::vector<Eigen::MatrixXf*> into = {&replay.observations, &replay.actions, &replay.rewards,
-                                        &replay.next_observations, &replay.next_arrived};
-  const std::vector<MatrixView> from = view.replay.matrices();
+  const std::array<Eigen::MatrixXf*, 5> into = {&replay.observations, &replay.actions, &replay.rewards,
+                                                &replay.next_observations, &replay.next_arrived};
+  const std::array<MatrixView, 5> from = view.replay.matrices();
   for (size_t k = 0; k < into.size(); ++k) {
     *into[k] = Eigen::Map<const Eigen::MatrixXf>(from[k].data, from[k].rows, from[k].cols);
   }

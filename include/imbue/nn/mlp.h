@@ -241,9 +241,10 @@ class BasicMlp {
       top = d_output;
     }
     // Every layer's gradients are computed below: after a ZeroGradients
-    // they are written, not added.
+    // they are written, not added. The zeros stay owed until every layer is
+    // written, so a product that throws part-way leaves gradients that read
+    // as zeroed, never half written.
     const bool add = !zero_pending_;
-    if (accumulate_parameter_gradients) zero_pending_ = false;
     for (int k = num_layers() - 1; k >= 0; --k) {
       if (accumulate_parameter_gradients) {
         LinearBackwardParams(deltas_[k], activations_[k], WeightGradientsView(k), BiasGradientsView(k), add);
@@ -257,6 +258,7 @@ class BasicMlp {
       // Layer k's input is layer k - 1's ReLU output.
       LinearBackwardInputRelu(WeightsView(k), deltas_[k], activations_[k], below);
     }
+    if (accumulate_parameter_gradients) zero_pending_ = false;
   }
 
  private:

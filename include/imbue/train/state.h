@@ -3,6 +3,7 @@
 // what a checkpoint (io/checkpoint.h) stores, and what Trainer and the run
 // directory capture and restore. Nothing here knows about bytes on disk.
 
+#include <array>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -86,7 +87,7 @@ struct ReplayStateView {
   int next = 0;
   MatrixView observations, actions, rewards, next_observations, next_arrived;
   // In ReplayState's (and the checkpoint's) order.
-  std::vector<MatrixView> matrices() const {
+  std::array<MatrixView, 5> matrices() const {
     return {observations, actions, rewards, next_observations, next_arrived};
   }
 };
@@ -108,6 +109,13 @@ struct TrainerStateView {
 };
 
 MatrixView ViewOf(const Eigen::MatrixXf& matrix);
+// A vector's floats, borrowed; and a copy of borrowed floats as a vector.
+inline std::span<const float> FloatsOf(const Eigen::VectorXf& vector) {
+  return {vector.data(), static_cast<size_t>(vector.size())};
+}
+inline Eigen::VectorXf VectorOf(std::span<const float> floats) {
+  return Eigen::Map<const Eigen::VectorXf>(floats.data(), static_cast<Eigen::Index>(floats.size()));
+}
 std::vector<NetworkStateView> ViewOf(const std::vector<NetworkState>& networks);
 TrainerStateView ViewOf(const TrainerState& state);
 
