@@ -5,8 +5,8 @@
 # presets. Runs land in runs/study/; finished runs are reused when re-run.
 # Arguments select parts: single, dual (or dual-exact and dual-tuned, to run
 # the two halves side by side), ablations (default: single dual ablations),
-# and shipped: the tuned presets as they ship, with the blocked matrix kernel
-# and paper-single's two batch threads.
+# and shipped: the tuned presets as they ship, with the kernel "fastest" picks
+# (bf16 where the CPU has AVX512-BF16) and paper-single's two batch threads.
 #
 # The study's tables were made with Eigen's matrix products and one batch
 # thread, before the presets took the faster settings, which round

@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "imbue/nn/matmul.h"
 #include "test_util.h"
 
 #ifndef IMBUE_CLI_PATH
@@ -220,10 +221,27 @@ TEST_F(CliTrained, TrainWritesTheRunDirectory) {
   EXPECT_EQ(summary["iterations"], 5);
   EXPECT_EQ(summary["agents"], 1);
   EXPECT_EQ(summary["env_steps"], 5 * 256);
+  // What its "auto" became here: the kernel its products ran on.
+  EXPECT_EQ(summary["matmul_kernel"], nn::BlockedMatmulAvailable() ? "blocked" : "eigen");
   // The saved config is the resolved one, overrides included.
   const std::string config = ReadAll(run_dir_ + "/config.toml");
   EXPECT_NE(config.find("hidden_width = 16"), std::string::npos) << config;
   EXPECT_NE(config.find("iterations = 5"), std::string::npos) << config;
+}
+
+// A tuned preset asks for "fastest": bf16 where this build has it, never a
+// refusal where it does not, and the summary says which ran.
+TEST(Cli, APresetOnFastestRunsAndItsSummaryNamesTheKernel) {
+  TempDir dir;
+  const std::string run = dir / "run";
+  const CliResult r = RunCli({"train", std::string(IMBUE_SOURCE_DIR) + "/configs/paper-dual.toml", "--set",
+                              "train.iterations=2", "--set", "algo.hidden_width=16", "--out", run, "-q"},
+                             dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json summary = json::parse(ReadAll(run + "/summary.json"));
+  const char* expected = nn::Bf16MatmulAvailable() ? "bf16" : nn::BlockedMatmulAvailable() ? "blocked" : "eigen";
+  EXPECT_EQ(summary["matmul_kernel"], expected);
+  EXPECT_NE(ReadAll(run + "/config.toml").find("matmul = \"fastest\""), std::string::npos);
 }
 
 TEST_F(CliTrained, TrainRefusesToOverwriteWithoutForce) {

@@ -503,6 +503,34 @@ TEST(Config, Bf16KernelAndItsProducts) {
   }
 }
 
+TEST(Config, FastestIsBf16WhereBuiltAndAutoElsewhereNeverRefused) {
+  const RunConfig fastest = ParseOk(With("train", "matmul = \"fastest\""));
+  EXPECT_EQ(fastest.train.matmul, MatmulChoice::kFastest);
+  const RunConfig automatic = ParseOk(With("train", "matmul = \"auto\""));
+  EXPECT_EQ(ResolveMatmulKernel(fastest.train),
+            nn::Bf16MatmulAvailable() ? nn::MatmulKernel::kBf16 : ResolveMatmulKernel(automatic.train));
+  // Eigen's threads are Eigen's products, as with auto: no refusal either way.
+  const RunConfig threaded = ParseOk(With("train", "matmul = \"fastest\"\nthreads = 2"));
+  EXPECT_EQ(ResolveMatmulKernel(threaded.train), nn::MatmulKernel::kEigen);
+  // It may run on bf16, so it takes bf16_products, writes them back, and keeps them.
+  const RunConfig some = ParseOk(With("train", "matmul = \"fastest\"\nbf16_products = [\"act\"]"));
+  const RunConfig again = ParseOk(RunConfigToToml(some));
+  EXPECT_EQ(again.train.matmul, MatmulChoice::kFastest);
+  EXPECT_EQ(again.train.bf16_products, static_cast<nn::ProductRoles>(nn::ProductRole::kAct));
+  if (nn::Bf16MatmulAvailable()) {
+    EXPECT_EQ(ResolveComputeSettings(some.train).bf16_roles, static_cast<nn::ProductRoles>(nn::ProductRole::kAct));
+  }
+  // The tuned paper presets ask for it; the others keep auto.
+  for (const char* preset : {"paper-single.toml", "paper-single-stop.toml", "paper-dual.toml"}) {
+    const StatusOr<RunConfig> config = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/" + preset);
+    ASSERT_TRUE(config.ok()) << config.message();
+    EXPECT_EQ(config->train.matmul, MatmulChoice::kFastest) << preset;
+  }
+  const StatusOr<RunConfig> exact = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/paper-exact-dual.toml");
+  ASSERT_TRUE(exact.ok()) << exact.message();
+  EXPECT_EQ(exact->train.matmul, MatmulChoice::kAuto);
+}
+
 TEST(Config, SigmaMustNotGrow) {
   const std::string error = ParseError(With("explore", "sigma_start = 0.1\nsigma_end = 0.5"));
   EXPECT_NE(error.find("sigma_end"), std::string::npos) << error;
@@ -690,8 +718,9 @@ TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
     }
   }
   // Every key of a two-agent config (env.kind the 42nd, train.stop_when the 43rd; its settings are printed
-  // only with the rule on, and tests/stop_test.cc checks them); update when one is added.
-  EXPECT_EQ(keys, 43);
+  // only with the rule on, and tests/stop_test.cc checks them; train.bf16_products the 44th, printed since
+  // the preset's matmul = "fastest" may use bf16); update when one is added.
+  EXPECT_EQ(keys, 44);
   std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 

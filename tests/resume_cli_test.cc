@@ -69,8 +69,10 @@ class ResumeCli : public ::testing::Test {
   static void SetUpTestSuite() {
     scratch_ = new TempDir();
     // One batch thread, so that a copy without the batch_threads line is the
-    // same run (its default is 1).
-    const RunConfig config = SmallPreset("paper-single.toml", {{"train.batch_threads", "1"}});
+    // same run (its default is 1); the default kernel choice, "auto", which
+    // the tests below rewrite as earlier binaries wrote it.
+    const RunConfig config =
+        SmallPreset("paper-single.toml", {{"train.batch_threads", "1"}, {"train.matmul", "\"auto\""}});
     const std::string run = Base().string();
     volatile std::sig_atomic_t stop = SIGTERM;
     TrainOptions options;

@@ -349,9 +349,11 @@ int RunBench(const BenchArgs& args) {
   std::vector<imbue::TrainingBenchmark> results;
   for (const imbue::RunConfig& config : configs) {
     std::fprintf(stderr,
-                 "benchmarking %s: %d + %d iterations, %d Eigen thread(s), %d agent thread(s), %d batch thread(s)\n",
-                 config.name.c_str(), args.warmup, args.iterations, config.train.threads, config.algo.agent_threads,
-                 config.algo.batch_threads);
+                 "benchmarking %s: %d + %d iterations, the %s kernel, %d Eigen thread(s), %d agent thread(s), %d batch "
+                 "thread(s)\n",
+                 config.name.c_str(), args.warmup, args.iterations,
+                 imbue::nn::MatmulKernelName(imbue::ResolveMatmulKernel(config.train)), config.train.threads,
+                 config.algo.agent_threads, config.algo.batch_threads);
     results.push_back(imbue::BenchmarkTraining(config, args.iterations, args.warmup));
   }
   std::cout << imbue::FormatTrainingBenchmarks(results);

@@ -200,10 +200,10 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
-  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "bf16", "eigen"});
+  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "bf16", "eigen", "fastest"});
   if (const toml::node* node = reader.Find("bf16_products")) {
-    if (train.matmul != MatmulChoice::kBf16) {
-      reader.Fail("bf16_products", *node, "no bf16_products unless 'train.matmul' = \"bf16\"");
+    if (!MayUseBf16(train.matmul)) {
+      reader.Fail("bf16_products", *node, "no bf16_products unless 'train.matmul' = \"bf16\" or \"fastest\"");
     }
     train.bf16_products = 0;
     for (const std::string& name : reader.Strings("bf16_products", *node, 0)) {
@@ -313,12 +313,14 @@ const char* MatmulChoiceName(MatmulChoice choice) {
     case MatmulChoice::kBlocked: return "blocked";
     case MatmulChoice::kBf16: return "bf16";
     case MatmulChoice::kEigen: return "eigen";
+    case MatmulChoice::kFastest: return "fastest";
   }
   return "auto";
 }
 
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice) {
-  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kBf16, MatmulChoice::kEigen}) {
+  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kBf16, MatmulChoice::kEigen,
+                        MatmulChoice::kFastest}) {
     if (name == MatmulChoiceName(c)) {
       *choice = c;
       return true;
@@ -356,6 +358,9 @@ nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train) {
     case MatmulChoice::kBlocked: return nn::MatmulKernel::kBlocked;
     case MatmulChoice::kBf16: return nn::MatmulKernel::kBf16;
     case MatmulChoice::kEigen: return nn::MatmulKernel::kEigen;
+    case MatmulChoice::kFastest:
+      if (nn::Bf16MatmulAvailable() && train.threads == 1) return nn::MatmulKernel::kBf16;
+      break;
     case MatmulChoice::kAuto: break;
   }
   return nn::BlockedMatmulAvailable() && train.threads == 1 ? nn::MatmulKernel::kBlocked : nn::MatmulKernel::kEigen;
@@ -558,7 +563,7 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("agent_threads", std::to_string(algo.agent_threads));
   line("batch_threads", std::to_string(algo.batch_threads));
   line("matmul", TomlString(MatmulChoiceName(train.matmul)));
-  if (train.matmul == MatmulChoice::kBf16) line("bf16_products", ProductRolesToToml(train.bf16_products));
+  if (MayUseBf16(train.matmul)) line("bf16_products", ProductRolesToToml(train.bf16_products));
   return out;
 }
 

@@ -36,6 +36,15 @@ thread_local ProductRoles current_bf16_roles = kDefaultBf16Roles;
 
 bool BlockedMatmulAvailable() { return kBlockedBuilt; }
 
+const char* MatmulKernelName(MatmulKernel kernel) {
+  switch (kernel) {
+    case MatmulKernel::kEigen: return "eigen";
+    case MatmulKernel::kBlocked: return "blocked";
+    case MatmulKernel::kBf16: return "bf16";
+  }
+  return "eigen";
+}
+
 MatmulKernel DefaultMatmulKernel() { return kBlockedBuilt ? MatmulKernel::kBlocked : MatmulKernel::kEigen; }
 
 void SetMatmulKernel(MatmulKernel kernel) {

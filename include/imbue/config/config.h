@@ -24,10 +24,16 @@ namespace imbue {
 // blocked AVX-512 kernel, the bf16 kernel (AVX512-BF16, for the products
 // train.bf16_products names), Eigen's products, or kAuto, the blocked kernel
 // where the build has it and Eigen's products where it does not or where
-// train.threads asks for Eigen's threads.
-enum class MatmulChoice { kAuto, kBlocked, kBf16, kEigen };
+// train.threads asks for Eigen's threads. kFastest is the bf16 kernel where
+// the build has it and train.threads is 1, else kAuto's pick: for configs
+// whose learning was checked on bf16 (the tuned paper presets), so that they
+// take the fastest kernel without being refused where bf16 is missing.
+enum class MatmulChoice { kAuto, kBlocked, kBf16, kEigen, kFastest };
 const char* MatmulChoiceName(MatmulChoice choice);
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice);
+// Whether a run with this choice may compute on the bf16 kernel, and so
+// reads train.bf16_products.
+inline bool MayUseBf16(MatmulChoice choice) { return choice == MatmulChoice::kBf16 || choice == MatmulChoice::kFastest; }
 
 // train.stop_when: whether a run ends before train.iterations once its agents
 // are characterized (train/stopping.h). The budget, train.iterations, still
@@ -60,7 +66,7 @@ struct TrainConfig {
   int checkpoint_interval = 0;     // Iterations between checkpoints (0: only at the end).
   int threads = 1;                 // Eigen threads inside each matrix product.
   MatmulChoice matmul = MatmulChoice::kAuto;
-  nn::ProductRoles bf16_products = nn::kDefaultBf16Roles;  // Read only where matmul is kBf16.
+  nn::ProductRoles bf16_products = nn::kDefaultBf16Roles;  // Read only where matmul may be bf16.
   // The agents' update steps side by side: train.agent_threads, stored in MaddpgConfig.
   StopRule stop;
 };

@@ -39,6 +39,8 @@
 namespace imbue::nn {
 
 enum class MatmulKernel { kEigen, kBlocked, kBf16 };
+// "eigen", "blocked", "bf16": as train.matmul names them.
+const char* MatmulKernelName(MatmulKernel kernel);
 
 // What a product computes in a network's step (layers.h): y = W x, the
 // input gradient W^T dy, or the weight gradient dy x^T; or an actor's
