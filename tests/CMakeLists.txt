@@ -26,6 +26,7 @@ add_executable(imbue_tests
   matmul_test.cc
   matmul_bf16_test.cc
   bf16_act_test.cc
+  bf16_packs_test.cc
   fused_step_test.cc
   memory_test.cc
   vector_env_test.cc

@@ -13,7 +13,9 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "imbue/nn/matmul.h"
@@ -77,16 +79,28 @@ void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target
   }
 }
 
+// Which stored columns of A a pack reads, [first, last): all of them for a
+// product; those an update step has just finished for PackBf16LhsColumns.
+// Each end is a multiple of Bf16LhsColumnUnit or at or past A's last column.
+struct ColumnRange {
+  Index first = 0;
+  Index last = std::numeric_limits<Index>::max();
+};
+
 // Rows [row0, row0 + rows) x depth [k0, k0 + depth) of op(A) as 32-row
 // panels of pair words: panel p holds Pairs(depth) x 32 words, zero past the
-// last row and, for an odd depth, in the last pair's high halves.
-void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out) {
+// last row and, for an odd depth, in the last pair's high halves. Only the
+// words that come from stored columns in `part` are written.
+void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out,
+             ColumnRange part = {}) {
   const Index pairs = Pairs(depth);
   if (!a.transposed) {
-    // A depth step is a contiguous run of a column: two columns' runs, read
-    // whole, are paired and dealt to the panels 16 rows at a time (as the
-    // fp32 kernel's PackLhs, for the prefetcher's sake).
-    for (Index q = 0; q < pairs; ++q) {
+    // Depth step k is stored column k: a contiguous run of it. Two columns'
+    // runs, read whole, are paired and dealt to the panels 16 rows at a time
+    // (as the fp32 kernel's PackLhs, for the prefetcher's sake).
+    const Index q_begin = std::clamp<Index>((part.first - k0) / 2, 0, pairs);
+    const Index q_end = std::clamp<Index>((std::min(part.last, k0 + depth) - k0 + 1) / 2, 0, pairs);
+    for (Index q = q_begin; q < q_end; ++q) {
       const float* even_column = a.data + row0 + (k0 + 2 * q) * a.outer_stride;
       const bool has_odd = 2 * q + 1 < depth;
       for (Index r = 0; r < RoundUp(rows, kTileRows); r += 16) {
@@ -104,8 +118,11 @@ void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index dep
     const Index valid = std::min(kTileRows, rows - p);
     uint32_t* panel = out + p * pairs;
     for (Index half = 0; half < kTileRows; half += 16) {
-      // Row r of op(A) is column r of the stored matrix: contiguous in depth.
-      const auto row = [&](Index v) { return a.data + k0 + (row0 + p + half + v) * a.outer_stride; };
+      // Row r of op(A) is stored column r: contiguous in depth. Rows past
+      // the last (zero) belong to the part that ends the matrix.
+      const Index first_row = row0 + p + half;
+      if (first_row < part.first || (first_row >= part.last && part.last < a.cols)) continue;
+      const auto row = [&](Index v) { return a.data + k0 + (first_row + v) * a.outer_stride; };
       PairTransposeInto(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
     }
   }
@@ -292,19 +309,26 @@ void Bf16MatrixVector(const Bf16PackedMatrix& a, const float* x, float* y, const
   }
 }
 
-void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
-                const Epilogue& epilogue) {
-  if (simd::ProductWithoutDepth("Bf16Matmul", a, b, c, ldc, accumulate, epilogue)) return;
-  const Index m = a.op_rows();
+namespace {
+
+// Where PackBf16Lhs puts the panels of depth block k0 (of `pairs` pairs) and
+// row block row0: the depth blocks in order, each RoundUp(m, 32) rows of
+// panels, its row blocks in order within it.
+Index PackedLhsOffset(Index m, Index k0, Index row0, Index pairs) {
+  return RoundUp(m, kTileRows) * (k0 / 2) + row0 * pairs;
+}
+
+// C = op(A) op(B) (+ C where accumulate), op(A) m x depth: lhs_panels(row0,
+// rows, k0, steps) gives the packed panels of that block of op(A), packed
+// as the product goes or ahead of it; either way the same words, so the same
+// bits.
+template <class LhsPanels>
+void Bf16Product(Index m, Index depth, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
+                 const Epilogue& epilogue, const LhsPanels& lhs_panels) {
   const Index n = b.op_cols();
-  const Index depth = a.op_cols();
   PackBuffers& buffers = ThreadPackBuffers();
-  const Index block_pairs = Pairs(std::min(kDepthBlock, depth));
-  const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * block_pairs;
-  const Index rhs_size = RoundUp(n, kTileCols) * block_pairs;
-  if (static_cast<Index>(buffers.lhs.size()) < lhs_size) buffers.lhs.resize(lhs_size);
+  const Index rhs_size = RoundUp(n, kTileCols) * Pairs(std::min(kDepthBlock, depth));
   if (static_cast<Index>(buffers.rhs.size()) < rhs_size) buffers.rhs.resize(rhs_size);
-  uint32_t* packed_lhs = buffers.lhs.data();
   uint32_t* packed_rhs = buffers.rhs.data();
 
   // Every element of C sums its depth blocks in order, each from zero: the
@@ -317,7 +341,7 @@ void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index 
     const bool finish = !epilogue.empty() && k0 + kDepthBlock >= depth;
     for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
       const Index rows = std::min(kRowBlock, m - row0);
-      PackLhs(a, row0, rows, k0, steps, packed_lhs);
+      const uint32_t* packed_lhs = lhs_panels(row0, rows, k0, steps);
       for (Index jp = 0; jp < n; jp += kTileCols) {
         const Index tile_cols = std::min(kTileCols, n - jp);
         for (Index ip = 0; ip < rows; ip += kTileRows) {
@@ -329,6 +353,76 @@ void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index 
       }
     }
   }
+}
+
+}  // namespace
+
+void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
+                const Epilogue& epilogue) {
+  if (simd::ProductWithoutDepth("Bf16Matmul", a, b, c, ldc, accumulate, epilogue)) return;
+  const Index m = a.op_rows();
+  PackBuffers& buffers = ThreadPackBuffers();
+  const Index lhs_size = RoundUp(std::min(kRowBlock, m), kTileRows) * Pairs(std::min(kDepthBlock, a.op_cols()));
+  if (static_cast<Index>(buffers.lhs.size()) < lhs_size) buffers.lhs.resize(lhs_size);
+  uint32_t* packed_lhs = buffers.lhs.data();
+  Bf16Product(m, a.op_cols(), b, c, ldc, accumulate, epilogue, [&](Index row0, Index rows, Index k0, Index steps) {
+    PackLhs(a, row0, rows, k0, steps, packed_lhs);
+    return static_cast<const uint32_t*>(packed_lhs);
+  });
+}
+
+namespace {
+
+void PackLhsPart(const MatmulOperand& a, ColumnRange part, Bf16PackedLhs* packed) {
+  const Index m = a.op_rows();
+  const Index depth = a.op_cols();
+  for (Index k0 = 0; k0 < depth; k0 += kDepthBlock) {
+    const Index steps = std::min(kDepthBlock, depth - k0);
+    if (!a.transposed && (part.last <= k0 || part.first >= k0 + steps)) continue;
+    for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
+      if (a.transposed && (part.first >= row0 + kRowBlock || (part.last <= row0 && part.last < a.cols))) continue;
+      PackLhs(a, row0, std::min(kRowBlock, m - row0), k0, steps,
+              packed->words.data() + PackedLhsOffset(m, k0, row0, Pairs(steps)), part);
+    }
+  }
+}
+
+}  // namespace
+
+void PackBf16Lhs(const MatmulOperand& a, Bf16PackedLhs* packed) {
+  PrepareBf16Lhs(a, packed);
+  PackLhsPart(a, {}, packed);
+}
+
+void PrepareBf16Lhs(const MatmulOperand& a, Bf16PackedLhs* packed) {
+  packed->rows = a.op_rows();
+  packed->depth = a.op_cols();
+  packed->transposed = a.transposed;
+  packed->words.resize(RoundUp(a.op_rows(), kTileRows) * Pairs(a.op_cols()));
+}
+
+Eigen::Index Bf16LhsColumnUnit(bool transposed) { return transposed ? 16 : 2; }
+
+void PackBf16LhsColumns(const MatmulOperand& a, Index first, Index last, Bf16PackedLhs* packed) {
+  const Index unit = Bf16LhsColumnUnit(a.transposed);
+  if (packed->rows != a.op_rows() || packed->depth != a.op_cols() || packed->transposed != a.transposed ||
+      first < 0 || first > last || (first % unit != 0 && first < a.cols) || (last % unit != 0 && last < a.cols)) {
+    throw std::invalid_argument("PackBf16LhsColumns: columns [" + std::to_string(first) + ", " +
+                                std::to_string(last) + ") of an operand its pack was not prepared for");
+  }
+  if (first < last) PackLhsPart(a, {first, last}, packed);
+}
+
+void Bf16MatmulPackedLhs(const Bf16PackedLhs& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate,
+                         const Epilogue& epilogue) {
+  if (a.depth != b.op_rows() || a.depth == 0 || a.rows == 0 || ldc < a.rows) {
+    throw std::invalid_argument("Bf16MatmulPackedLhs: a packed [" + std::to_string(a.rows) + ", " +
+                                std::to_string(a.depth) + "] operand times " + std::to_string(b.op_rows()) +
+                                " rows");
+  }
+  Bf16Product(a.rows, a.depth, b, c, ldc, accumulate, epilogue, [&](Index row0, Index, Index k0, Index steps) {
+    return a.words.data() + PackedLhsOffset(a.rows, k0, row0, Pairs(steps));
+  });
 }
 
 #else
@@ -346,6 +440,28 @@ void Bf16MatrixVector(const Bf16PackedMatrix&, const float*, float*, const Epilo
 }
 
 void Bf16Matmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
+  throw std::invalid_argument(
+      "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+void PackBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) {
+  throw std::invalid_argument(
+      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+void PrepareBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) {
+  throw std::invalid_argument(
+      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+Eigen::Index Bf16LhsColumnUnit(bool transposed) { return transposed ? 16 : 2; }
+
+void PackBf16LhsColumns(const MatmulOperand&, Eigen::Index, Eigen::Index, Bf16PackedLhs*) {
+  throw std::invalid_argument(
+      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+}
+
+void Bf16MatmulPackedLhs(const Bf16PackedLhs&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
   throw std::invalid_argument(
       "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
 }

@@ -60,6 +60,17 @@ MemoryEstimate EstimateTrainingMemory(const RunConfig& config) {
     estimate.parts.push_back(
         {"batch-thread network replicas and their gradients", "train.batch_threads", replicas * 2 * parameters * kFloat});
   }
+  // On the bf16 kernel every network keeps its weights packed for its batch
+  // products (nn::Bf16ProductPacks): W for the forward pass and W^T for the
+  // input gradient, half a float per weight each. The batch split's steps
+  // leave no packs.
+  double pack_bytes = 0;
+  if (ResolveMatmulKernel(config.train) == nn::MatmulKernel::kBf16 && replicas == 0) {
+    const int packs = nn::Includes(config.train.bf16_products, nn::ProductRole::kForward) +
+                      nn::Includes(config.train.bf16_products, nn::ProductRole::kInputGradient);
+    pack_bytes = 2 * parameters * packs / 2.0 * kFloat;
+    if (pack_bytes > 0) estimate.parts.push_back({"bf16 packs of the networks' weights", "train.matmul", pack_bytes});
+  }
   estimate.parts.push_back({"replay buffer", "replay.capacity", capacity * transition * kFloat});
   // The sampled batch, the three critic-input matrices, each agent's
   // workspace (its own actor input among them) and every network's cached
@@ -72,10 +83,15 @@ MemoryEstimate EstimateTrainingMemory(const RunConfig& config) {
   // Training writes its checkpoints from its own memory (a 1 MiB buffer
   // aside); a resume holds the parsed copy of one beside the trainer it is
   // restored into (and, before the trainer exists, the file's bytes too).
+  // The copy is freed before the first update makes the bf16 packs, so only
+  // what it holds beyond them adds to the peak.
   const double state = 2 * parameters + 2 * parameters + capacity * transition;
-  estimate.parts.push_back({"checkpoint read back on resume (its parsed copy)",
-                            capacity * transition > 4 * parameters ? "replay.capacity" : "algo.hidden_width",
-                            state * kFloat});
+  if (state * kFloat > pack_bytes) {
+    estimate.parts.push_back({pack_bytes > 0 ? "checkpoint read back on resume (its parsed copy, less the bf16 packs)"
+                                             : "checkpoint read back on resume (its parsed copy)",
+                              capacity * transition > 4 * parameters ? "replay.capacity" : "algo.hidden_width",
+                              state * kFloat - pack_bytes});
+  }
   return estimate;
 }
 

@@ -32,10 +32,12 @@ inline constexpr Eigen::Index kStepChunk = 8192;
 // kStepChunk, so every chunk but the range's first starts aligned and Eigen
 // evaluates each entry as it would over the whole range: the same bits.
 // optimizer.BeginStep() comes first, once, on one thread.
-template <class S, class Prepare>
+// finish(b, n), where given, follows each chunk: [b, b + n) of both
+// parameter vectors hold their new values, in cache.
+template <class S, class Prepare, class Finish>
 StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradients, BasicAdam<S>& optimizer, S tau,
                                   Vector<S>& target_parameters, Eigen::Index begin, Eigen::Index end,
-                                  bool check_gradients, const Prepare& prepare) {
+                                  bool check_gradients, const Prepare& prepare, const Finish& finish) {
   StepChecks checks;
   while (begin < end) {
     const Eigen::Index count = std::min(end, (begin / kStepChunk + 1) * kStepChunk) - begin;
@@ -44,14 +46,26 @@ StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradie
     optimizer.StepRange(parameters, gradients, begin, count);
     if (!AllFinite(parameters.segment(begin, count))) checks.parameters_finite = false;
     SoftUpdateRange(parameters, tau, target_parameters, begin, count);
+    finish(begin, count);
     begin += count;
   }
   return checks;
 }
 
+template <class S, class Prepare>
+StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradients, BasicAdam<S>& optimizer, S tau,
+                                  Vector<S>& target_parameters, Eigen::Index begin, Eigen::Index end,
+                                  bool check_gradients, const Prepare& prepare) {
+  return StepRangeAndSoftUpdate(parameters, gradients, optimizer, tau, target_parameters, begin, end, check_gradients,
+                                prepare, [](Eigen::Index, Eigen::Index) {});
+}
+
 // Checks network's gradients, clips them to gradient_clip (0: off), takes
 // optimizer's step on its parameters and checks them, then
-// target <- tau * network + (1 - tau) * target.
+// target <- tau * network + (1 - tau) * target. On the bf16 kernel both
+// networks leave it packed for their next products, each chunk packed as
+// it is finished (BasicMlp::PackBf16ProductsThrough): read again from
+// memory after the step, the weights would cost a product's pass over them.
 template <class S>
 StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, double gradient_clip, S tau,
                              BasicMlp<S>& target) {
@@ -62,8 +76,13 @@ StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, doub
   if (clipping) ClipGradientNorm(gradients, gradient_clip);
   Vector<S>& parameters = network.parameters();
   optimizer.BeginStep();
-  StepChecks checks = StepRangeAndSoftUpdate(parameters, gradients, optimizer, tau, target.parameters(), 0,
-                                             parameters.size(), !clipping, [](Eigen::Index, Eigen::Index) {});
+  StepChecks checks = StepRangeAndSoftUpdate(
+      parameters, gradients, optimizer, tau, target.parameters(), 0, parameters.size(), !clipping,
+      [](Eigen::Index, Eigen::Index) {},
+      [&](Eigen::Index begin, Eigen::Index count) {
+        network.PackBf16ProductsThrough(begin + count);
+        target.PackBf16ProductsThrough(begin + count);
+      });
   checks.gradients_finite = checks.gradients_finite && finite_before_clipping;
   return checks;
 }

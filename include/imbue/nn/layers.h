@@ -30,10 +30,14 @@ bool AllFinite(const Eigen::DenseBase<X>& x) {
   return !std::isnan((x.derived().array() * S(0)).sum());
 }
 
+// The layer products below take an optional packed_w: W (forward) or W^T
+// (input gradient) packed by PackBf16Lhs from W's present values, which a
+// bf16 product reads instead of packing W (Multiply).
+
 // y = W x + b        W [out, in], b [out], x [in, B], y [out, B]
 template <class W, class B, class X, class Y>
-void LinearForward(const W& w, const B& b, const X& x, Y&& y) {
-  Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false);
+void LinearForward(const W& w, const B& b, const X& x, Y&& y, const Bf16PackedLhs* packed_w = nullptr) {
+  Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false, ProductRole::kForward, {}, packed_w);
   y.colwise() += b;
 }
 
@@ -50,8 +54,8 @@ void LinearBackwardParams(const DY& dy, const X& x, DW&& dw, DB&& db, bool add =
 
 // dx = W^T dy
 template <class W, class DY, class DX>
-void LinearBackwardInput(const W& w, const DY& dy, DX&& dx) {
-  Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient);
+void LinearBackwardInput(const W& w, const DY& dy, DX&& dx, const Bf16PackedLhs* packed_wt = nullptr) {
+  Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient, {}, packed_wt);
 }
 
 // y = max(x, 0)
@@ -112,12 +116,12 @@ void SoftmaxBackward(const Y& y, const DY& dy, DX&& dx) {
 // product stores each entry (nn::Epilogue), the same bits as LinearForward
 // then ReluForward.
 template <class W, class B, class X, class Y>
-void LinearReluForward(const W& w, const B& b, const X& x, Y&& y) {
+void LinearReluForward(const W& w, const B& b, const X& x, Y&& y, const Bf16PackedLhs* packed_w = nullptr) {
   if constexpr (std::is_same_v<typename std::decay_t<Y>::Scalar, float>) {
     Epilogue epilogue;
     epilogue.bias = b.data();
     epilogue.relu = true;
-    Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false, ProductRole::kForward, epilogue);
+    Multiply(w, Op::kPlain, x, Op::kPlain, y, /*accumulate=*/false, ProductRole::kForward, epilogue, packed_w);
   } else {
     LinearForward(w, b, x, y);
     ReluForward(y, y);
@@ -128,12 +132,13 @@ void LinearReluForward(const W& w, const B& b, const X& x, Y&& y) {
 // ReLU's output, masked as the product stores it; the same bits as
 // LinearBackwardInput then ReluBackward.
 template <class W, class DY, class Y, class DX>
-void LinearBackwardInputRelu(const W& w, const DY& dy, const Y& y, DX&& dx) {
+void LinearBackwardInputRelu(const W& w, const DY& dy, const Y& y, DX&& dx, const Bf16PackedLhs* packed_wt = nullptr) {
   if constexpr (std::is_same_v<typename std::decay_t<DX>::Scalar, float>) {
     Epilogue epilogue;
     epilogue.positive = y.data();
     epilogue.positive_stride = y.outerStride();
-    Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient, epilogue);
+    Multiply(w, Op::kTransposed, dy, Op::kPlain, dx, /*accumulate=*/false, ProductRole::kInputGradient, epilogue,
+             packed_wt);
   } else {
     LinearBackwardInput(w, dy, dx);
     ReluBackward(y, dx, dx);

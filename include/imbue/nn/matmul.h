@@ -170,6 +170,33 @@ void PackBf16Matrix(const MatmulOperand& a, Bf16PackedMatrix* packed);
 // thread's first use at a given depth.
 void Bf16MatrixVector(const Bf16PackedMatrix& a, const float* x, float* y, const Epilogue& epilogue = {});
 
+// op(A) of bf16 products packed once for all of them: the panels Bf16Matmul
+// packs as it goes, every one, in the order it reads them. A network's
+// weights change once per update step and are read by up to three products
+// before the next (nn::BasicMlp::PackBf16Products): packed right after the
+// step, while they are in cache, the products skip a pass that would read
+// them from memory. Packing again into the same value reuses its storage.
+struct Bf16PackedLhs {
+  std::vector<uint32_t, Eigen::aligned_allocator<uint32_t>> words;
+  Eigen::Index rows = 0;   // of op(A); 0: nothing packed
+  Eigen::Index depth = 0;  // op(A)'s columns
+  bool transposed = false;  // of the operand it was packed from
+};
+void PackBf16Lhs(const MatmulOperand& a, Bf16PackedLhs* packed);
+
+// The same pack in pieces, as an update step finishes a's stored columns in
+// order: PrepareBf16Lhs sizes it for a, then each PackBf16LhsColumns writes
+// the words that come from stored columns [first, last), each a multiple of
+// Bf16LhsColumnUnit(a.transposed) or the matrix's end. Once
+// every column is written the words are PackBf16Lhs(a)'s.
+void PrepareBf16Lhs(const MatmulOperand& a, Bf16PackedLhs* packed);
+Eigen::Index Bf16LhsColumnUnit(bool transposed);
+void PackBf16LhsColumns(const MatmulOperand& a, Eigen::Index first, Eigen::Index last, Bf16PackedLhs* packed);
+
+// Bf16Matmul with op(A) from its pack: the same words, so the same bits.
+void Bf16MatmulPackedLhs(const Bf16PackedLhs& a, const MatmulOperand& b, float* c, Eigen::Index ldc, bool accumulate,
+                         const Epilogue& epilogue = {});
+
 // Below these sizes the blocked kernel's padding to 32 x 12 tiles costs more
 // than it saves (an output layer has 1-3 rows, an input layer a few columns).
 // A single plain column is the exception, whatever its rows: it has its own
@@ -201,9 +228,13 @@ enum class Op { kPlain, kTransposed };
 // epilogue, where not empty (and c is assigned), finishes each entry.
 // c must not alias a or b. Expressions the blocked kernels cannot read, shapes
 // below their minimum sizes, and scalar types other than float take Eigen's path.
+// packed_a, where given, is op(a) packed by PackBf16Lhs from a's present
+// values: a product that the bf16 kernel takes reads it instead of packing
+// op(a); every other path ignores it, so the result is the same either way.
 template <class A, class B, class C>
 void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate,
-              ProductRole role = ProductRole::kForward, const Epilogue& epilogue = {}) {
+              ProductRole role = ProductRole::kForward, const Epilogue& epilogue = {},
+              const Bf16PackedLhs* packed_a = nullptr) {
   using CT = std::remove_reference_t<C>;
   if constexpr (detail::kPlainFloatStorage<A> && detail::kPlainFloatStorage<B> && detail::kPlainFloatStorage<CT>) {
     const MatmulKernel kernel = CurrentMatmulKernel();
@@ -215,7 +246,15 @@ void Multiply(const A& a, Op op_a, const B& b, Op op_b, C&& c, bool accumulate,
     if (kernel != MatmulKernel::kEigen && lhs.op_cols() >= kBlockedMinDepth && (matrix_vector || tiles_pay)) {
       if (!accumulate) c.resize(lhs.op_rows(), rhs.op_cols());
       if (kernel == MatmulKernel::kBf16 && !matrix_vector && Includes(CurrentBf16Roles(), role)) {
-        Bf16Matmul(lhs, rhs, c.data(), c.outerStride(), accumulate, epilogue);
+        if (packed_a != nullptr) {
+          if (packed_a->rows != lhs.op_rows() || packed_a->depth != lhs.op_cols() ||
+              packed_a->transposed != lhs.transposed) {
+            throw std::invalid_argument("Multiply: packed_a is not op(a)'s pack");
+          }
+          Bf16MatmulPackedLhs(*packed_a, rhs, c.data(), c.outerStride(), accumulate, epilogue);
+        } else {
+          Bf16Matmul(lhs, rhs, c.data(), c.outerStride(), accumulate, epilogue);
+        }
       } else {
         BlockedMatmul(lhs, rhs, c.data(), c.outerStride(), accumulate, epilogue);
       }

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #include "imbue/core/rng.h"
@@ -33,6 +34,20 @@ inline uint64_t NextParameterVersion() {
 struct Bf16Weights {
   std::vector<Bf16PackedMatrix> layers;  // Per layer; rows 0 where the layer stays fp32.
   uint64_t version = 0;
+};
+
+// A float network's weights packed as the left operands of its batch
+// products on the bf16 kernel (PackBf16Lhs): per layer, W for the forward
+// pass and W^T for the input gradient; rows 0 where that product is not
+// taken by the bf16 kernel. version as in Bf16Weights.
+struct Bf16ProductPacks {
+  std::vector<Bf16PackedLhs> forward;
+  std::vector<Bf16PackedLhs> input_gradient;
+  uint64_t version = 0;
+  // While packing in pieces: the version being packed, and the parameters
+  // [0, packed_through) whose words are written.
+  uint64_t packing_version = 0;
+  Eigen::Index packed_through = 0;
 };
 
 struct MlpShape {
@@ -157,9 +172,9 @@ class BasicMlp {
       MatrixS& out = activations_[k + 1];
       out.resize(layers_[k].out, x.cols());
       if (k < num_layers() - 1) {
-        LinearReluForward(WeightsView(k), BiasView(k), activations_[k], out);
+        LinearReluForward(WeightsView(k), BiasView(k), activations_[k], out, ForwardPack(k));
       } else {
-        LinearForward(WeightsView(k), BiasView(k), activations_[k], out);
+        LinearForward(WeightsView(k), BiasView(k), activations_[k], out, ForwardPack(k));
         ActivateOutput(out);
       }
     }
@@ -192,6 +207,41 @@ class BasicMlp {
       }
     }
     packed->version = version_;
+  }
+
+  // Packs this version's weights for the batch products that the calling
+  // thread's settings put on the bf16 kernel (Bf16ProductPacks), unless they
+  // are packed already; nothing on another kernel. Forward, Infer and
+  // Backward then read the packs while the parameters keep this version, and
+  // compute as without them otherwise: the same bits either way. Not during
+  // an Infer of this network on another thread. Reuses the packs' storage.
+  void PackBf16Products() { PackBf16ProductsThrough(num_parameters()); }
+  // Whether the packs hold this version: the batch products read them.
+  bool HoldsBf16ProductPacks() const { return product_packs_.version == version_; }
+
+  // PackBf16Products in pieces, for an update step that finishes the
+  // parameters in order (nn::StepAndSoftUpdate): parameters [0, end) hold
+  // this version's values, and the packs' words that come from them only are
+  // written now, while they are in cache. The first call after a change
+  // starts over; the one that reaches the end makes the packs this version's.
+  void PackBf16ProductsThrough(Eigen::Index end) {
+    if constexpr (std::is_same_v<S, float>) {
+      if (CurrentMatmulKernel() != MatmulKernel::kBf16 || product_packs_.version == version_) return;
+      if (product_packs_.packing_version != version_) StartBf16Packs();
+      const Eigen::Index begin = product_packs_.packed_through;
+      if (end <= begin) return;
+      for (int k = 0; k < num_layers(); ++k) {
+        const Layer& layer = layers_[k];
+        for (Bf16PackedLhs* pack : {&product_packs_.forward[k], &product_packs_.input_gradient[k]}) {
+          if (pack->rows == 0) continue;
+          const Eigen::Index unit = Bf16LhsColumnUnit(pack->transposed);
+          PackBf16LhsColumns({parameters_.data() + layer.offset, layer.out, layer.in, layer.out, pack->transposed},
+                             FinishedColumns(k, begin, unit), FinishedColumns(k, end, unit), pack);
+        }
+      }
+      product_packs_.packed_through = end;
+      if (end >= num_parameters()) product_packs_.version = version_;
+    }
   }
 
   // Infer for one column x [input, 1], each packed layer's product from
@@ -250,13 +300,13 @@ class BasicMlp {
         LinearBackwardParams(deltas_[k], activations_[k], WeightGradientsView(k), BiasGradientsView(k), add);
       }
       if (k == 0) {
-        if (d_input != nullptr) LinearBackwardInput(WeightsView(0), deltas_[0], *d_input);
+        if (d_input != nullptr) LinearBackwardInput(WeightsView(0), deltas_[0], *d_input, InputGradientPack(0));
         break;
       }
       MatrixS& below = deltas_[k - 1];
       below.resize(layers_[k].in, deltas_[k].cols());
       // Layer k's input is layer k - 1's ReLU output.
-      LinearBackwardInputRelu(WeightsView(k), deltas_[k], activations_[k], below);
+      LinearBackwardInputRelu(WeightsView(k), deltas_[k], activations_[k], below, InputGradientPack(k));
     }
     if (accumulate_parameter_gradients) zero_pending_ = false;
   }
@@ -274,10 +324,53 @@ class BasicMlp {
   template <class In>
   void ComputeLayer(int k, const In& input, MatrixS& out) const {
     if (k < num_layers() - 1) {
-      LinearReluForward(weights(k), bias(k), input, out);
+      LinearReluForward(weights(k), bias(k), input, out, ForwardPack(k));
     } else {
-      LinearForward(weights(k), bias(k), input, out);
+      LinearForward(weights(k), bias(k), input, out, ForwardPack(k));
     }
+  }
+  // Sizes the packs for this version, for the products the calling thread
+  // puts on the bf16 kernel: per layer, W where it is a forward product's
+  // left operand and W^T where it is an input gradient's, at the shapes
+  // Multiply gives that kernel (batches of at least kBlockedMinCols columns).
+  void StartBf16Packs() {
+    const ProductRoles roles = CurrentBf16Roles();
+    product_packs_.forward.resize(layers_.size());
+    product_packs_.input_gradient.resize(layers_.size());
+    for (int k = 0; k < num_layers(); ++k) {
+      const Layer& layer = layers_[k];
+      const MatmulOperand w = {parameters_.data() + layer.offset, layer.out, layer.in, layer.out, false};
+      if (Includes(roles, ProductRole::kForward) && layer.out >= kBlockedMinRows && layer.in >= kBlockedMinDepth) {
+        PrepareBf16Lhs(w, &product_packs_.forward[k]);
+      } else {
+        product_packs_.forward[k].rows = 0;
+      }
+      if (Includes(roles, ProductRole::kInputGradient) && layer.in >= kBlockedMinRows &&
+          layer.out >= kBlockedMinDepth) {
+        PrepareBf16Lhs({w.data, w.rows, w.cols, w.outer_stride, true}, &product_packs_.input_gradient[k]);
+      } else {
+        product_packs_.input_gradient[k].rows = 0;
+      }
+    }
+    product_packs_.packing_version = version_;
+    product_packs_.packed_through = 0;
+  }
+  // How many of layer k's weight columns lie wholly in parameters [0, end),
+  // rounded down to a multiple of unit unless that is all of them.
+  Eigen::Index FinishedColumns(int k, Eigen::Index end, Eigen::Index unit) const {
+    const Layer& layer = layers_[k];
+    const Eigen::Index columns = std::clamp<Eigen::Index>((end - layer.offset) / layer.out, 0, layer.in);
+    return columns == layer.in ? columns : columns / unit * unit;
+  }
+  // Layer k's packs (PackBf16Products) while they hold this version; else null.
+  const Bf16PackedLhs* ForwardPack(int k) const {
+    return product_packs_.version == version_ && product_packs_.forward[k].rows > 0 ? &product_packs_.forward[k]
+                                                                                     : nullptr;
+  }
+  const Bf16PackedLhs* InputGradientPack(int k) const {
+    return product_packs_.version == version_ && product_packs_.input_gradient[k].rows > 0
+               ? &product_packs_.input_gradient[k]
+               : nullptr;
   }
   // The layer loop of Infer and InferBf16, which differ only in how a layer
   // is computed: compute(k, input, out) does layer k, and the output
@@ -331,6 +424,7 @@ class BasicMlp {
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
   std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
   std::vector<uint8_t> output_allowed_;  // SetOutputMask's; empty: all allowed.
+  Bf16ProductPacks product_packs_;       // PackBf16Products'; derived, never saved.
   uint64_t version_ = NextParameterVersion();
 };
 
