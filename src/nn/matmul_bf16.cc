@@ -91,7 +91,7 @@ struct ColumnRange {
 // panels of pair words: panel p holds Pairs(depth) x 32 words, zero past the
 // last row and, for an odd depth, in the last pair's high halves. Only the
 // words that come from stored columns in `part` are written.
-void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out,
+__attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out,
              ColumnRange part = {}) {
   const Index pairs = Pairs(depth);
   if (!a.transposed) {

@@ -63,9 +63,10 @@ StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradie
 // Checks network's gradients, clips them to gradient_clip (0: off), takes
 // optimizer's step on its parameters and checks them, then
 // target <- tau * network + (1 - tau) * target. On the bf16 kernel both
-// networks leave it packed for their next products, each chunk packed as
-// it is finished (BasicMlp::PackBf16ProductsThrough): read again from
-// memory after the step, the weights would cost a product's pass over them.
+// networks leave it packed for their next products (the target, which only
+// infers, for its forward products), each chunk packed as it is finished
+// (BasicMlp::PackBf16ProductsThrough): read again from memory after the
+// step, the weights would cost a product's pass over them.
 template <class S>
 StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, double gradient_clip, S tau,
                              BasicMlp<S>& target) {
@@ -81,7 +82,7 @@ StepChecks StepAndSoftUpdate(BasicMlp<S>& network, BasicAdam<S>& optimizer, doub
       [](Eigen::Index, Eigen::Index) {},
       [&](Eigen::Index begin, Eigen::Index count) {
         network.PackBf16ProductsThrough(begin + count);
-        target.PackBf16ProductsThrough(begin + count);
+        target.PackBf16ProductsThrough(begin + count, static_cast<ProductRoles>(ProductRole::kForward));
       });
   checks.gradients_finite = checks.gradients_finite && finite_before_clipping;
   return checks;

@@ -50,6 +50,11 @@ struct Bf16ProductPacks {
   Eigen::Index packed_through = 0;
 };
 
+// The products whose weights a network packs (the weight gradient's left
+// operand is the batch's deltas, not a weight).
+inline constexpr ProductRoles kPackedProductRoles =
+    static_cast<unsigned>(ProductRole::kForward) | static_cast<unsigned>(ProductRole::kInputGradient);
+
 struct MlpShape {
   int input = 1;
   int hidden_width = 64;
@@ -209,13 +214,15 @@ class BasicMlp {
     packed->version = version_;
   }
 
-  // Packs this version's weights for the batch products that the calling
-  // thread's settings put on the bf16 kernel (Bf16ProductPacks), unless they
-  // are packed already; nothing on another kernel. Forward, Infer and
-  // Backward then read the packs while the parameters keep this version, and
-  // compute as without them otherwise: the same bits either way. Not during
-  // an Infer of this network on another thread. Reuses the packs' storage.
-  void PackBf16Products() { PackBf16ProductsThrough(num_parameters()); }
+  // Packs this version's weights for the batch products of `roles` (forward,
+  // input gradient) that the calling thread's settings put on the bf16
+  // kernel (Bf16ProductPacks), unless they are packed already; nothing on
+  // another kernel. Forward, Infer and Backward then read the packs while the
+  // parameters keep this version, and compute as without them otherwise: the
+  // same bits either way. A target network, which only infers, needs only
+  // the forward packs. Not during an Infer of this network on another
+  // thread. Reuses the packs' storage.
+  void PackBf16Products(ProductRoles roles = kPackedProductRoles) { PackBf16ProductsThrough(num_parameters(), roles); }
   // Whether the packs hold this version: the batch products read them.
   bool HoldsBf16ProductPacks() const { return product_packs_.version == version_; }
 
@@ -224,10 +231,10 @@ class BasicMlp {
   // this version's values, and the packs' words that come from them only are
   // written now, while they are in cache. The first call after a change
   // starts over; the one that reaches the end makes the packs this version's.
-  void PackBf16ProductsThrough(Eigen::Index end) {
+  void PackBf16ProductsThrough(Eigen::Index end, ProductRoles roles = kPackedProductRoles) {
     if constexpr (std::is_same_v<S, float>) {
       if (CurrentMatmulKernel() != MatmulKernel::kBf16 || product_packs_.version == version_) return;
-      if (product_packs_.packing_version != version_) StartBf16Packs();
+      if (product_packs_.packing_version != version_) StartBf16Packs(roles & CurrentBf16Roles());
       const Eigen::Index begin = product_packs_.packed_through;
       if (end <= begin) return;
       for (int k = 0; k < num_layers(); ++k) {
@@ -329,12 +336,11 @@ class BasicMlp {
       LinearForward(weights(k), bias(k), input, out, ForwardPack(k));
     }
   }
-  // Sizes the packs for this version, for the products the calling thread
-  // puts on the bf16 kernel: per layer, W where it is a forward product's
-  // left operand and W^T where it is an input gradient's, at the shapes
-  // Multiply gives that kernel (batches of at least kBlockedMinCols columns).
-  void StartBf16Packs() {
-    const ProductRoles roles = CurrentBf16Roles();
+  // Sizes the packs for this version and roles: per layer, W where it is a
+  // forward product's left operand and W^T where it is an input gradient's,
+  // at the shapes Multiply gives the bf16 kernel (batches of at least
+  // kBlockedMinCols columns).
+  void StartBf16Packs(ProductRoles roles) {
     product_packs_.forward.resize(layers_.size());
     product_packs_.input_gradient.resize(layers_.size());
     for (int k = 0; k < num_layers(); ++k) {
