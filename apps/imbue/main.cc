@@ -352,7 +352,7 @@ int RunBench(const BenchArgs& args) {
                  "benchmarking %s: %d + %d iterations, the %s kernel, %d Eigen thread(s), %d agent thread(s), %d batch "
                  "thread(s)\n",
                  config.name.c_str(), args.warmup, args.iterations,
-                 imbue::nn::MatmulKernelName(imbue::ResolveMatmulKernel(config.train)), config.train.threads,
+                 imbue::ResolvedMatmulName(config.train), config.train.threads,
                  config.algo.agent_threads, config.algo.batch_threads);
     results.push_back(imbue::BenchmarkTraining(config, args.iterations, args.warmup));
   }

@@ -200,7 +200,9 @@ void ReadTrain(const toml::table& table, RunConfig& config) {
   reader.Int("checkpoint_interval", &train.checkpoint_interval, 0, 100000000);
   reader.Int("agent_threads", &config.algo.agent_threads, 1, 256);
   reader.Int("batch_threads", &config.algo.batch_threads, 1, 256);
-  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, {"auto", "blocked", "bf16", "eigen", "fastest"});
+  std::vector<std::string> matmul_names;
+  for (MatmulChoice choice : kMatmulChoices) matmul_names.push_back(MatmulChoiceName(choice));
+  reader.Choice("matmul", &train.matmul, ParseMatmulChoice, matmul_names);
   if (const toml::node* node = reader.Find("bf16_products")) {
     if (!MayUseBf16(train.matmul)) {
       reader.Fail("bf16_products", *node, "no bf16_products unless 'train.matmul' = \"bf16\" or \"fastest\"");
@@ -310,17 +312,17 @@ RunConfig ReadRunConfig(const toml::table& root) {
 const char* MatmulChoiceName(MatmulChoice choice) {
   switch (choice) {
     case MatmulChoice::kAuto: return "auto";
-    case MatmulChoice::kBlocked: return "blocked";
-    case MatmulChoice::kBf16: return "bf16";
-    case MatmulChoice::kEigen: return "eigen";
     case MatmulChoice::kFastest: return "fastest";
+    // A choice of one kernel is spelled as that kernel is named.
+    case MatmulChoice::kBlocked: return nn::MatmulKernelName(nn::MatmulKernel::kBlocked);
+    case MatmulChoice::kBf16: return nn::MatmulKernelName(nn::MatmulKernel::kBf16);
+    case MatmulChoice::kEigen: return nn::MatmulKernelName(nn::MatmulKernel::kEigen);
   }
   return "auto";
 }
 
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice) {
-  for (MatmulChoice c : {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kBf16, MatmulChoice::kEigen,
-                        MatmulChoice::kFastest}) {
+  for (MatmulChoice c : kMatmulChoices) {
     if (name == MatmulChoiceName(c)) {
       *choice = c;
       return true;
@@ -352,6 +354,8 @@ MaddpgConfig ModelConfig(const RunConfig& config) {
 nn::ComputeSettings ResolveComputeSettings(const TrainConfig& train) {
   return {ResolveMatmulKernel(train), train.threads, train.bf16_products};
 }
+
+const char* ResolvedMatmulName(const TrainConfig& train) { return nn::MatmulKernelName(ResolveMatmulKernel(train)); }
 
 nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train) {
   switch (train.matmul) {

@@ -101,7 +101,7 @@ Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer&
       {"update_seconds", log.update_seconds},
       {"seconds_per_iteration", log.wall_seconds / static_cast<double>(std::max<int64_t>(iterations, 1))},
       // What "auto" or "fastest" became on this machine: the kernel rounds the products.
-      {"matmul_kernel", nn::MatmulKernelName(ResolveMatmulKernel(config.train))},
+      {"matmul_kernel", ResolvedMatmulName(config.train)},
       {"final_train_return", tail_count > 0 ? tail_sum / tail_count : 0.0},
       {"final_test_return", std::isnan(log.last_test_return) ? 0.0 : log.last_test_return},
       {"files", {"config.toml", "metrics.csv", "checkpoint.bin", "summary.json"}},

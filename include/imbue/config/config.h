@@ -29,6 +29,9 @@ namespace imbue {
 // whose learning was checked on bf16 (the tuned paper presets), so that they
 // take the fastest kernel without being refused where bf16 is missing.
 enum class MatmulChoice { kAuto, kBlocked, kBf16, kEigen, kFastest };
+// Every choice, in the order error messages list them.
+inline constexpr MatmulChoice kMatmulChoices[] = {MatmulChoice::kAuto, MatmulChoice::kBlocked, MatmulChoice::kBf16,
+                                                  MatmulChoice::kEigen, MatmulChoice::kFastest};
 const char* MatmulChoiceName(MatmulChoice choice);
 bool ParseMatmulChoice(const std::string& name, MatmulChoice* choice);
 // Whether a run with this choice may compute on the bf16 kernel, and so
@@ -98,8 +101,10 @@ struct RunConfig {
 // for text that does not parse.
 bool ConfigNamesKey(const std::string& toml_text, const std::string& dotted_key);
 
-// The kernel a run with this config uses.
+// The kernel a run with this config uses, and its name (summary.json's
+// matmul_kernel, imbue bench's header).
 nn::MatmulKernel ResolveMatmulKernel(const TrainConfig& train);
+const char* ResolvedMatmulName(const TrainConfig& train);
 // The kernel and Eigen threads a trainer or a loaded model of this config runs with.
 nn::ComputeSettings ResolveComputeSettings(const TrainConfig& train);
 // The learner's settings of a run: algo with its compute settings resolved.
