@@ -60,15 +60,17 @@ MemoryEstimate EstimateTrainingMemory(const RunConfig& config) {
     estimate.parts.push_back(
         {"batch-thread network replicas and their gradients", "train.batch_threads", replicas * 2 * parameters * kFloat});
   }
-  // On the bf16 kernel every network keeps its weights packed for its batch
-  // products (nn::Bf16ProductPacks): W for the forward pass and W^T for the
-  // input gradient, half a float per weight each. The batch split's steps
-  // leave no packs.
+  // On the bf16 kernel the fused step leaves every network's weights packed
+  // for its batch products (nn::Bf16ProductPacks), half a float per weight
+  // and pack: an online network W for the forward pass and W^T for the input
+  // gradient, a target, which only infers, W. The batch split's steps leave
+  // no packs.
   double pack_bytes = 0;
   if (ResolveMatmulKernel(config.train) == nn::MatmulKernel::kBf16 && replicas == 0) {
-    const int packs = nn::Includes(config.train.bf16_products, nn::ProductRole::kForward) +
-                      nn::Includes(config.train.bf16_products, nn::ProductRole::kInputGradient);
-    pack_bytes = 2 * parameters * packs / 2.0 * kFloat;
+    const bool forward = nn::Includes(config.train.bf16_products, nn::ProductRole::kForward);
+    const bool input_gradient = nn::Includes(config.train.bf16_products, nn::ProductRole::kInputGradient);
+    const double packs_per_weight = (forward + input_gradient) + forward;  // online, then target
+    pack_bytes = parameters * packs_per_weight * kFloat / 2;
     if (pack_bytes > 0) estimate.parts.push_back({"bf16 packs of the networks' weights", "train.matmul", pack_bytes});
   }
   estimate.parts.push_back({"replay buffer", "replay.capacity", capacity * transition * kFloat});
