@@ -64,6 +64,7 @@ Checkpoint MakeCheckpoint(const RunConfig& config, int iterations) {
   }
   log.wall_seconds = 1.25;
   log.sessions = 2;
+  log.matmul_kernel = "blocked";
   Checkpoint checkpoint;
   checkpoint.config_toml = RunConfigToToml(config);
   trainer.CaptureState(&checkpoint.trainer);
@@ -143,7 +144,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   EXPECT_EQ(bytes.substr(0, 8), "IMBUECKP");
   uint32_t version = 0;
   std::memcpy(&version, bytes.data() + 8, sizeof(version));
-  EXPECT_EQ(version, 4u);
+  EXPECT_EQ(version, 5u);
   EXPECT_EQ(version, kCheckpointVersion);
   uint64_t stored_hash = 0;
   std::memcpy(&stored_hash, bytes.data() + bytes.size() - 8, sizeof(stored_hash));
@@ -152,7 +153,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   Checkpoint parsed;
   const Status parse = ParseCheckpoint(bytes, &parsed);
   ASSERT_TRUE(parse.ok()) << parse.message();
-  EXPECT_EQ(parsed.format_version, 4u);
+  EXPECT_EQ(parsed.format_version, 5u);
   EXPECT_EQ(parsed.trainer.env_kind, "grid");
   EXPECT_EQ(SerializeCheckpoint(parsed), bytes);
   EXPECT_EQ(parsed.config_toml, original.config_toml);
@@ -324,11 +325,11 @@ TEST(Checkpoint, EverySingleBitFlipIsRejected) {
   }
   EXPECT_EQ(cases, static_cast<int>(8 * bytes.size()));
   EXPECT_EQ(kinds["magic"], 64);
-  // No single flip turns version 4 into another this build reads (2 or 3):
-  // all 32 name the version. A version this build reads, written over it
-  // without resealing, is the checksum's to reject.
-  EXPECT_EQ(kinds["version"], 32);
-  for (const char older : {2, 3}) {
+  // One flip turns version 5 into another this build reads (bit 0: 4),
+  // which the checksum rejects, as it does any readable version written over
+  // it without resealing; the other 31 name the version.
+  EXPECT_EQ(kinds["version"], 31);
+  for (const char older : {2, 3, 4}) {
     flipped[8] = older;
     const std::string to_older = ParseError(flipped);
     EXPECT_NE(to_older.find("checksum"), std::string::npos) << to_older;
@@ -338,6 +339,19 @@ TEST(Checkpoint, EverySingleBitFlipIsRejected) {
   std::cout << "[ checkpoint ] " << cases << " bit flips rejected:";
   for (const auto& [kind, count] : kinds) std::cout << " " << kind << " " << count;
   std::cout << "\n";
+}
+
+TEST(Checkpoint, AKernelNameThisBuildDoesNotKnowIsRejectedNamingIt) {
+  Checkpoint checkpoint = MakeCheckpoint(SmallPreset("paper-single.toml"), 1);
+  for (const char* name : {"eigen", "blocked", "bf16", "mixed", ""}) {
+    checkpoint.log.matmul_kernel = name;
+    EXPECT_EQ(ParseError(SerializeCheckpoint(checkpoint)), "") << name;
+  }
+  checkpoint.log.matmul_kernel = "fp8";
+  const std::string error = ParseError(SerializeCheckpoint(checkpoint));
+  EXPECT_NE(error.find("\"fp8\""), std::string::npos) << error;
+  EXPECT_NE(error.find("kernel"), std::string::npos) << error;
+  EXPECT_TRUE(ByteNamed(error).has_value()) << error;
 }
 
 TEST(Checkpoint, WrongMagicIsRejectedAtByteZero) {
@@ -361,11 +375,11 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   EXPECT_NE(error.find("only the networks"), std::string::npos) << error;  // Model-only: cannot be resumed.
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
-  std::string v5 = TinyBytes();
-  Poke<uint32_t>(v5, 8, 5);
-  error = ParseError(Reseal(v5));
-  EXPECT_NE(error.find("version 5"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 4"), std::string::npos) << error;
+  std::string v6 = TinyBytes();
+  Poke<uint32_t>(v6, 8, 6);
+  error = ParseError(Reseal(v6));
+  EXPECT_NE(error.find("version 6"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 5"), std::string::npos) << error;
   EXPECT_EQ(error.find("only the networks"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
@@ -373,7 +387,7 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   Poke<uint32_t>(v0, 8, 0);
   error = ParseError(Reseal(v0));
   EXPECT_NE(error.find("version 0"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 4"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 5"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 }
 

@@ -4,7 +4,8 @@
 //   in beside this test: a layout change without a version bump fails here.
 //   (Regenerate with IMBUE_UPDATE_GOLDEN=1 only together with a new
 //   kCheckpointVersion and a reader for the old one.)
-// - The format-3 golden file still loads, as a run the stopping rule never
+// - The format-4 golden file still loads, as a run that does not say which
+//   kernel computed; the format-3 one as a run the stopping rule never
 //   checked.
 // - Format-2 run directories (written by an earlier binary, checked in
 //   under tests/data/format2) load, map byte for byte into today's format,
@@ -35,6 +36,9 @@ const std::string kData = std::string(IMBUE_SOURCE_DIR) + "/tests/data";
 // What format 4 appends to RLOG for a run the stopping rule never checked:
 // three i64 counters, an f64, and an empty string (its u64 length).
 constexpr size_t kFormat4RecordBytes = 3 * 8 + 8 + 8;
+// What format 5 appends to RLOG for a log read from an older format: an
+// empty kernel name (its u64 length).
+constexpr size_t kFormat5RecordBytes = 8;
 
 // Every field set to a value that is not its default, so that each one shows in the bytes.
 Checkpoint SyntheticCheckpoint() {
@@ -79,15 +83,16 @@ Checkpoint SyntheticCheckpoint() {
   c.log.stopped_at = 7;
   c.log.check_seconds = 0.125;
   c.log.last_check = "{\"passed\":true}";
+  c.log.matmul_kernel = "bf16";
   return c;
 }
 
 TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
-  const std::string golden_path = kData + "/golden/format4-synthetic.bin";
+  const std::string golden_path = kData + "/golden/format5-synthetic.bin";
   const std::string bytes = SerializeCheckpoint(SyntheticCheckpoint());
   if (std::getenv("IMBUE_UPDATE_GOLDEN") != nullptr) WriteAll(golden_path, bytes);
-  ASSERT_EQ(kCheckpointVersion, 4u) << "a new format version: check in a golden file for it, and keep a test "
-                                       "that version 4 files still load";
+  ASSERT_EQ(kCheckpointVersion, 5u) << "a new format version: check in a golden file for it, and keep a test "
+                                       "that version 5 files still load";
   const std::string golden = ReadAll(golden_path);
   ASSERT_EQ(bytes.size(), golden.size()) << "the checkpoint layout changed without a version bump";
   EXPECT_TRUE(bytes == golden) << "the checkpoint layout changed without a version bump";
@@ -95,8 +100,10 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   Checkpoint parsed;
   ASSERT_TRUE(ParseCheckpoint(golden, &parsed).ok());
   const Checkpoint synthetic = SyntheticCheckpoint();
-  EXPECT_EQ(parsed.format_version, 4u);
-  // Format 4's addition: the stopping rule's record, at the end of RLOG.
+  EXPECT_EQ(parsed.format_version, 5u);
+  // Format 5's addition: the products' kernel, at the end of RLOG.
+  EXPECT_EQ(parsed.log.matmul_kernel, "bf16");
+  // Format 4's: the stopping rule's record.
   EXPECT_EQ(parsed.log.checks, 5);
   EXPECT_EQ(parsed.log.passing_checks, 2);
   EXPECT_EQ(parsed.log.stopped_at, 7);
@@ -114,6 +121,28 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   EXPECT_EQ(envs.tag, "ENVS");
   EXPECT_EQ(parsed.trainer.environments_offset, envs.offset + 12 + 8 + std::string("golden-env").size());
   EXPECT_EQ(golden.substr(parsed.trainer.environments_offset, 4), synthetic.trainer.environments);
+}
+
+// The format-4 file this test pinned before format 5 (the same synthetic
+// checkpoint, without the kernel) still reads, as a run that does not say
+// which kernel its sessions computed on.
+TEST(GoldenCheckpoint, Format4StillLoadsWithoutAKernel) {
+  const std::string golden = ReadAll(kData + "/golden/format4-synthetic.bin");
+  Checkpoint parsed;
+  parsed.log.matmul_kernel = "eigen";  // Reset by the reader, not left over.
+  const Status status = ParseCheckpoint(golden, &parsed);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Checkpoint synthetic = SyntheticCheckpoint();
+  EXPECT_EQ(parsed.format_version, 4u);
+  EXPECT_TRUE(parsed.log.matmul_kernel.empty());
+  EXPECT_EQ(parsed.log.stopped_at, 7);
+  EXPECT_EQ(parsed.log.last_check, synthetic.log.last_check);
+  EXPECT_EQ(parsed.trainer.networks[0].parameters, synthetic.trainer.networks[0].parameters);
+  // Written again, it is format 5 with an empty kernel: the format-4 bytes, then its length.
+  Checkpoint rewritten;
+  ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(parsed), &rewritten).ok());
+  EXPECT_EQ(rewritten.format_version, 5u);
+  EXPECT_EQ(rewritten.sections[7].length, parsed.sections[7].length + kFormat5RecordBytes);
 }
 
 // The format-3 file this test pinned before format 4 (the same synthetic
@@ -137,14 +166,14 @@ TEST(GoldenCheckpoint, Format3StillLoadsWithoutAStopRecord) {
   EXPECT_EQ(parsed.log.stopped_at, 0);
   EXPECT_EQ(parsed.log.check_seconds, 0.0);
   EXPECT_TRUE(parsed.log.last_check.empty());
-  // Written again, it is format 4 with an empty record: the format-3 bytes, then the record.
+  // Written again, it is today's format with empty records: the format-3 bytes, then the records.
   Checkpoint rewritten;
   ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(parsed), &rewritten).ok());
-  EXPECT_EQ(rewritten.format_version, 4u);
+  EXPECT_EQ(rewritten.format_version, kCheckpointVersion);
   const CheckpointSection& old_log = parsed.sections[7];
   const CheckpointSection& new_log = rewritten.sections[7];
   EXPECT_EQ(new_log.tag, "RLOG");
-  EXPECT_EQ(new_log.length, old_log.length + kFormat4RecordBytes);
+  EXPECT_EQ(new_log.length, old_log.length + kFormat4RecordBytes + kFormat5RecordBytes);
 }
 
 class Format2Run : public ::testing::TestWithParam<const char*> {};
@@ -177,8 +206,9 @@ TEST_P(Format2Run, LoadsAndMapsByteForByteIntoTodaysFormat) {
       EXPECT_EQ(b.length, a.length + 12);
       EXPECT_EQ(reparsed.trainer.environments, old_format.trainer.environments);
     } else if (a.tag == "RLOG") {
-      // Format 4 appends the stopping rule's record (none for these runs) to the unchanged log.
-      EXPECT_EQ(b.length, a.length + kFormat4RecordBytes);
+      // Formats 4 and 5 append the stopping rule's record (none for these
+      // runs) and the kernel (not recorded) to the unchanged log.
+      EXPECT_EQ(b.length, a.length + kFormat4RecordBytes + kFormat5RecordBytes);
       EXPECT_TRUE(testing::SameLog(reparsed.log, old_format.log));
       EXPECT_EQ(reparsed.log.checks, 0);
     } else {

@@ -391,6 +391,52 @@ TEST_F(ResumeCli, ARunFromBeforeTrainMatmulResumesOnEigensProductsAsItRan) {
   EXPECT_NE(refused.err.find("matmul"), std::string::npos) << refused.err;
 }
 
+// "auto" and "fastest" pick a kernel by machine, so a run moved between
+// machines may go on computing on another one: the resume says so, and the
+// checkpoint and summary.json record the run as "mixed".
+TEST_F(ResumeCli, AResumeOnAnotherKernelThanTheRunsSaysSoAndRecordsTheRunAsMixed) {
+  TempDir dir;
+  const std::string here = LoadOrFail((Base() / "checkpoint.bin").string()).log.matmul_kernel;
+  ASSERT_FALSE(here.empty()) << "this build's checkpoints record the kernel";
+  const auto rewrite_kernel = [](const fs::path& run, const std::string& kernel) {
+    Checkpoint checkpoint = LoadOrFail((run / "checkpoint.bin").string());
+    checkpoint.log.matmul_kernel = kernel;
+    const Status saved = SaveCheckpoint((run / "checkpoint.bin").string(), checkpoint);
+    ASSERT_TRUE(saved.ok()) << saved.message();
+  };
+  const auto summary_kernel = [](const fs::path& run) {
+    return json::parse(ReadAll((run / "summary.json").string()))["matmul_kernel"].get<std::string>();
+  };
+
+  // Its earlier sessions, as another machine would have recorded them.
+  const std::string elsewhere = here == "bf16" ? "blocked" : "bf16";
+  const fs::path moved = Copy(dir, "moved");
+  rewrite_kernel(moved, elsewhere);
+  const CliResult resumed = RunCli({"train", "--resume", moved.string(), "-q"}, dir);
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.err;
+  EXPECT_NE(resumed.err.find("note: "), std::string::npos) << resumed.err;
+  EXPECT_NE(resumed.err.find("computed on the " + elsewhere + " kernel"), std::string::npos) << resumed.err;
+  EXPECT_NE(resumed.err.find("this one computes on " + here), std::string::npos) << resumed.err;
+  EXPECT_NE(resumed.err.find("bit for bit"), std::string::npos) << resumed.err;
+  EXPECT_EQ(summary_kernel(moved), "mixed");
+  EXPECT_EQ(LoadOrFail((moved / "checkpoint.bin").string()).log.matmul_kernel, "mixed");
+
+  // A checkpoint that does not record it (as one read from format 4): a note, and this session's kernel from now.
+  const fs::path unrecorded = Copy(dir, "unrecorded");
+  rewrite_kernel(unrecorded, "");
+  const CliResult old = RunCli({"train", "--resume", unrecorded.string(), "-q"}, dir);
+  ASSERT_EQ(old.exit_code, 0) << old.err;
+  EXPECT_NE(old.err.find("does not record which kernel"), std::string::npos) << old.err;
+  EXPECT_EQ(summary_kernel(unrecorded), here);
+
+  // The same kernel: nothing to say, and the run's own.
+  const fs::path same = Copy(dir, "same");
+  const CliResult plain = RunCli({"train", "--resume", same.string(), "-q"}, dir);
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  EXPECT_EQ(plain.err.find("note: "), std::string::npos) << plain.err;
+  EXPECT_EQ(summary_kernel(same), here);
+}
+
 TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   const std::string path = (Base() / "checkpoint.bin").string();
   const Checkpoint checkpoint = LoadOrFail(path);
@@ -400,7 +446,9 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   json report;
   ASSERT_NO_THROW(report = json::parse(r.out)) << r.out;
   EXPECT_EQ(report["file"], path);
-  EXPECT_EQ(report["format_version"], 4);
+  EXPECT_EQ(report["format_version"], 5);
+  EXPECT_EQ(report["matmul_kernel"], checkpoint.log.matmul_kernel);
+  EXPECT_FALSE(checkpoint.log.matmul_kernel.empty());
   EXPECT_EQ(report["env"], "grid");
   EXPECT_EQ(report["iteration"], DataRows(ReadAll((Base() / "metrics.csv").string())));
   EXPECT_EQ(report["iteration"], 3);
@@ -431,7 +479,8 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   const CliResult table = RunCli({"inspect", path}, dir);
   ASSERT_EQ(table.exit_code, 0) << table.err;
   for (const char* tag : tags) EXPECT_NE(table.out.find(tag), std::string::npos) << tag;
-  EXPECT_NE(table.out.find("format version 4"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("format version 5"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("products on "), std::string::npos) << table.out;
   EXPECT_NE(table.out.find("environment \"grid\""), std::string::npos) << table.out;
 }
 

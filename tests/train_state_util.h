@@ -161,6 +161,9 @@ inline ::testing::AssertionResult SameLog(const RunLog& a, const RunLog& b) {
     return ::testing::AssertionFailure() << "log numbers differ";
   }
   if (a.sessions != b.sessions) return ::testing::AssertionFailure() << "sessions " << a.sessions << " vs " << b.sessions;
+  if (a.matmul_kernel != b.matmul_kernel) {
+    return ::testing::AssertionFailure() << "kernel " << a.matmul_kernel << " vs " << b.matmul_kernel;
+  }
   return ::testing::AssertionSuccess();
 }
 

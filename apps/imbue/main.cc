@@ -172,6 +172,7 @@ int RunResume(const TrainArgs& args) {
       imbue::ResumeRunDirectory(args.resume, CliTrainOptions(args.quiet, false));
   if (!resumed.ok()) return Fail(resumed.message());
   const imbue::TrainOutcome& outcome = *resumed;
+  if (!outcome.kernel_note.empty()) std::fprintf(stderr, "note: %s\n", outcome.kernel_note.c_str());
   if (outcome.stopped) {
     const imbue::StatusOr<imbue::RunConfig> config = imbue::LoadRunDirectoryConfig(args.resume);
     ReportStop(outcome, config.ok() ? config->train.iterations : 0);
@@ -396,6 +397,8 @@ int RunInspect(const InspectArgs& args) {
       {"env_steps", t.env_steps},
       {"episodes", t.episodes},
       {"sessions", checkpoint.log.sessions},
+      // The kernel its sessions computed on ("mixed" where they differed; empty before format 5).
+      {"matmul_kernel", checkpoint.log.matmul_kernel},
       {"networks", t.networks.size()},
       {"replay_size", t.replay.size},
       {"sections", sections},
@@ -406,8 +409,10 @@ int RunInspect(const InspectArgs& args) {
   }
   std::cout << fmt::format("{}: imbue checkpoint, format version {}, environment \"{}\"\n", path,
                            checkpoint.format_version, t.env_kind);
-  std::cout << fmt::format("  iteration {}, {} environment steps, {} episodes, {} session(s)\n", t.iteration,
-                           t.env_steps, t.episodes, checkpoint.log.sessions);
+  std::cout << fmt::format("  iteration {}, {} environment steps, {} episodes, {} session(s), {}\n", t.iteration,
+                           t.env_steps, t.episodes, checkpoint.log.sessions,
+                           checkpoint.log.matmul_kernel.empty() ? std::string("kernel not recorded")
+                                                                : "products on " + checkpoint.log.matmul_kernel);
   std::cout << fmt::format("  {} networks, {} optimizers, {} transitions in the replay buffer\n", t.networks.size(),
                            t.optimizers.size(), t.replay.size);
   std::cout << "  section      offset        bytes  digest\n";

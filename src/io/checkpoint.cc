@@ -136,6 +136,7 @@ void WriteCheckpoint(const CheckpointView& c, ByteWriter& w) {
     s.Put<int64_t>(log.stopped_at);
     s.Put<double>(log.check_seconds);
     s.PutString(log.last_check);
+    s.PutString(log.matmul_kernel);
   });
 }
 
@@ -310,6 +311,18 @@ Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checks
       c->log.checks = c->log.passing_checks = c->log.stopped_at = 0;
       c->log.check_seconds = 0;
       c->log.last_check.clear();
+    }
+    c->log.matmul_kernel.clear();
+    if (version >= 5) {
+      c->log.matmul_kernel = r.GetString("the products' kernel");
+      const std::string& kernel = c->log.matmul_kernel;
+      // Empty: a log read from an older format and written again before a resume recorded one.
+      if (!r.failed() && !kernel.empty() && kernel != kMixedMatmulKernels && kernel != nn::MatmulKernelName(nn::MatmulKernel::kEigen) &&
+          kernel != nn::MatmulKernelName(nn::MatmulKernel::kBlocked) &&
+          kernel != nn::MatmulKernelName(nn::MatmulKernel::kBf16)) {
+        r.Fail(fmt::format("names the products' kernel \"{}\", which is none of eigen, blocked, bf16 or {}",
+                           kernel.substr(0, 40), kMixedMatmulKernels));
+      }
     }
     IMBUE_RETURN_IF_ERROR(r.Finish());
   }

@@ -100,8 +100,8 @@ Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer&
       {"rollout_seconds", log.rollout_seconds},
       {"update_seconds", log.update_seconds},
       {"seconds_per_iteration", log.wall_seconds / static_cast<double>(std::max<int64_t>(iterations, 1))},
-      // What "auto" or "fastest" became on this machine: the kernel rounds the products.
-      {"matmul_kernel", ResolvedMatmulName(config.train)},
+      // What "auto" or "fastest" became, in every session (or "mixed"): the kernel rounds the products.
+      {"matmul_kernel", log.matmul_kernel.empty() ? std::string(ResolvedMatmulName(config.train)) : log.matmul_kernel},
       {"final_train_return", tail_count > 0 ? tail_sum / tail_count : 0.0},
       {"final_test_return", std::isnan(log.last_test_return) ? 0.0 : log.last_test_return},
       {"files", {"config.toml", "metrics.csv", "checkpoint.bin", "summary.json"}},
@@ -291,6 +291,7 @@ StatusOr<TrainOutcome> TrainToLockedDirectory(const RunConfig& config, const std
   RunLog log;
   log.metrics_csv = MetricsHeader(config.env_spec()) + "\n";
   log.last_test_return = std::nan("");
+  log.matmul_kernel = ResolvedMatmulName(config.train);
   TrainOutcome outcome;
   IMBUE_RETURN_IF_ERROR(TrainLoop(config, dir, trainer, log, options, outcome));
   return outcome;
@@ -396,6 +397,22 @@ StatusOr<TrainOutcome> ResumeRunDirectory(const std::string& run_dir, const Trai
   }
   RemoveTemporaryFiles(dir);
   ++log.sessions;
+  // The kernel may differ from the earlier sessions' where train.matmul
+  // picks by machine: the run goes on, and says so.
+  const std::string kernel = ResolvedMatmulName(config.train);
+  if (log.matmul_kernel.empty()) {
+    outcome.kernel_note = fmt::format(
+        "{} (format {}) does not record which kernel its earlier sessions computed on; this one computes on {}",
+        checkpoint_path, checkpoint.format_version, kernel);
+    log.matmul_kernel = kernel;
+  } else if (log.matmul_kernel != kernel) {
+    outcome.kernel_note = fmt::format(
+        "{}'s earlier sessions computed on {}; this one computes on {} (train.matmul = \"{}\" picks by machine), "
+        "so the run will not repeat an uninterrupted one bit for bit",
+        dir.string(), log.matmul_kernel == kMixedMatmulKernels ? "several kernels" : "the " + log.matmul_kernel + " kernel",
+        kernel, MatmulChoiceName(config.train.matmul));
+    log.matmul_kernel = kMixedMatmulKernels;
+  }
   if (complete) {
     // Killed between the final checkpoint and the summary.
     outcome.iteration = trainer.iteration();

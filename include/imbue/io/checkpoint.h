@@ -17,12 +17,14 @@
 //     RLOG  metrics.csv text | f64 vector of train returns | f64 last test
 //           return, rollout, update and wall seconds | i64 sessions |
 //           the stopping rule's: i64 checks, passing checks, stopped-at
-//           iteration | f64 check seconds | string last check (JSON)
+//           iteration | f64 check seconds | string last check (JSON) |
+//           string the products' kernel ("eigen", "blocked", "bf16", "mixed")
 //   u64 XXH3-64 of every preceding byte
 // Vectors, matrices, strings and generators are coded as io/coding.h says.
 //
-// Format 3 differs only in RLOG, which ends at the sessions (no run of it had
-// a stopping rule). Format 2 differs from 3 only in ENVS: it has no kind
+// Format 4 differs only in RLOG, which ends at the last check (it does not
+// say which kernel computed). Format 3 differs from 4 only in RLOG, which
+// ends at the sessions (no run of it had a stopping rule). Format 2 differs from 3 only in ENVS: it has no kind
 // (every format-2 run trained on the grid) and holds the two grid states,
 // which the grid reads unchanged.
 
@@ -38,7 +40,7 @@
 namespace imbue {
 
 inline constexpr char kCheckpointMagic[8] = {'I', 'M', 'B', 'U', 'E', 'C', 'K', 'P'};
-inline constexpr uint32_t kCheckpointVersion = 4;  // What this build writes.
+inline constexpr uint32_t kCheckpointVersion = 5;  // What this build writes.
 inline constexpr uint32_t kOldestReadableCheckpointVersion = 2;
 
 // Where each section lies in a parsed file, for `imbue inspect`.

@@ -62,6 +62,9 @@ struct TrainOutcome {
   int64_t resumed_from = 0;   // The checkpoint's iteration a resume started from.
   bool already_complete = false;  // A resume found nothing left to do.
   std::string checkpoint_path;
+  // Set by a resume whose products compute on another kernel than the run's
+  // earlier sessions (or whose checkpoint does not say which they used).
+  std::string kernel_note;
 };
 
 // The CSV header of metrics.csv: per agent, a mean-probability column for

@@ -136,7 +136,15 @@ struct RunLog {
   int64_t stopped_at = 0;             // The iteration the rule ended the run at; 0 while it has not.
   double check_seconds = 0;           // Time the checks took.
   std::string last_check;             // The last check's figures (JSON text); empty before the first.
+  // The kernel the run's products ran on (nn::MatmulKernelName): the same in
+  // every session so far, or kMixedMatmulKernels once a resume resolved
+  // train.matmul to another ("auto" and "fastest" pick by machine). In the
+  // checkpoint from format 5 on; empty when read from an earlier one.
+  std::string matmul_kernel;
 };
+
+// RunLog::matmul_kernel of a run whose sessions computed on different kernels.
+inline constexpr const char* kMixedMatmulKernels = "mixed";
 
 // "agent 1 target critic": network k of Maddpg::Networks().
 std::string NetworkName(size_t k);
