@@ -33,7 +33,7 @@ TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
   if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
   // Sizes kept small where they do not cross an edge: the suite runs under the sanitizers too.
   const testing::TileEdges edges = {.rows = {1, 15, 16, 17, 33, 129},
-                                    .cols = {1, 11, 12, 13, 40},
+                                    .cols = {1, 8, 11, 12, 13, 20, 40},
                                     .depths = {1, 2, 3, 31, 32, 33, 511, 512, 513, 1030}};
   const double largest_relative = testing::ExpectExactAtEveryTileEdge(
       [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
@@ -44,6 +44,15 @@ TEST(Bf16Matmul, MatchesTheExactProductWithinBf16sBoundAtEveryTileEdge) {
   // kernel really rounds its operands to bf16 (an fp32 kernel would pass the
   // check above too, and fail this one).
   EXPECT_GT(largest_relative, 0.25 * testing::kBf16UnitRoundoff);
+}
+
+TEST(Bf16Matmul, AColumnIsTheSameBitsWhateverTheColumnsBesideIt) {
+  if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
+  // The last column panel runs on a tile of 4, 8 or 12 columns, whichever holds it.
+  testing::ExpectColumnsIndependentOfTheirNeighbours(
+      [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+        Bf16Matmul(a, b, c, ldc, accumulate);
+      });
 }
 
 TEST(Bf16Matmul, RoundsEachOperandToNearestBf16) {

@@ -40,13 +40,24 @@ void ExpectProductNear(const MatrixXf& a, bool ta, const MatrixXf& b, bool tb, c
 TEST(BlockedMatmul, MatchesTheExactProductAtEveryTileEdge) {
   if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
   const testing::TileEdges edges = {.rows = {1, 15, 16, 17, 31, 32, 33, 129, 200},
-                                    .cols = {1, 11, 12, 13, 25, 256},
+                                    .cols = {1, 8, 11, 12, 13, 20, 25, 256},
                                     .depths = {1, 17, 255, 256, 257, 700}};
   testing::ExpectExactAtEveryTileEdge(
       [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
         BlockedMatmul(a, b, c, ldc, accumulate);
       },
       kFp32Bound, edges);
+}
+
+TEST(BlockedMatmul, AColumnIsTheSameBitsWhateverTheColumnsBesideIt) {
+  if (!BlockedMatmulAvailable()) GTEST_SKIP() << "this build has no blocked kernel";
+  // Full panels are read in place; the last, packed one runs on a tile of 4, 8 or 12 columns.
+  // From two columns: one plain column takes the matrix-vector path, which sums in another order.
+  testing::ExpectColumnsIndependentOfTheirNeighbours(
+      [](const MatmulOperand& a, const MatmulOperand& b, float* c, Index ldc, bool accumulate) {
+        BlockedMatmul(a, b, c, ldc, accumulate);
+      },
+      /*first_width=*/2);
 }
 
 TEST(BlockedMatmul, MatrixVectorPathAtEveryChunking) {

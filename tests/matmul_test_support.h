@@ -167,4 +167,35 @@ inline double ExpectExactAtEveryTileEdge(const MatmulFunction& kernel, const Err
   return largest_relative;
 }
 
+// kernel's columns of C are the same bits whatever the number of columns
+// beside them: for every width first_width..24 (a last panel of every width
+// the kernels' 12-column tiles leave) in all four transpose forms, the
+// product with B's first n columns equals the first n columns of the product
+// with all 24 of them. A kernel whose narrow last panel mixes or drops
+// columns fails it.
+inline void ExpectColumnsIndependentOfTheirNeighbours(const MatmulFunction& kernel, Eigen::Index first_width = 1) {
+  using Eigen::Index;
+  using Eigen::MatrixXf;
+  constexpr Index kRows = 33, kDepth = 37, kAllColumns = 24;
+  for (int form = 0; form < 4; ++form) {
+    const bool ta = form & 1, tb = form & 2;
+    const MatrixXf a = RandomMatrix(ta ? kDepth : kRows, ta ? kRows : kDepth, 100 + form);
+    const MatrixXf b = RandomMatrix(tb ? kAllColumns : kDepth, tb ? kDepth : kAllColumns, 200 + form);
+    MatrixXf all(kRows, kAllColumns);
+    kernel(OperandOf(a, a.rows(), a.cols(), ta), OperandOf(b, b.rows(), b.cols(), tb), all.data(), kRows, false);
+    for (Index n = first_width; n <= kAllColumns; ++n) {
+      // B's first n columns of op(B), in storage of their own.
+      const MatrixXf part = tb ? MatrixXf(b.topRows(n)) : MatrixXf(b.leftCols(n));
+      MatrixXf c(kRows, n);
+      kernel(OperandOf(a, a.rows(), a.cols(), ta), OperandOf(part, part.rows(), part.cols(), tb), c.data(), kRows,
+             false);
+      for (Index j = 0; j < n; ++j) {
+        for (Index i = 0; i < kRows; ++i) {
+          ASSERT_EQ(c(i, j), all(i, j)) << "form " << form << ", " << n << " columns: entry (" << i << ", " << j << ")";
+        }
+      }
+    }
+  }
+}
+
 }  // namespace imbue::testing

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include <fmt/format.h>
 #define XXH_INLINE_ALL
@@ -317,11 +319,11 @@ Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checks
       c->log.matmul_kernel = r.GetString("the products' kernel");
       const std::string& kernel = c->log.matmul_kernel;
       // Empty: a log read from an older format and written again before a resume recorded one.
-      if (!r.failed() && !kernel.empty() && kernel != kMixedMatmulKernels && kernel != nn::MatmulKernelName(nn::MatmulKernel::kEigen) &&
-          kernel != nn::MatmulKernelName(nn::MatmulKernel::kBlocked) &&
-          kernel != nn::MatmulKernelName(nn::MatmulKernel::kBf16)) {
-        r.Fail(fmt::format("names the products' kernel \"{}\", which is none of eigen, blocked, bf16 or {}",
-                           kernel.substr(0, 40), kMixedMatmulKernels));
+      if (!r.failed() && !kernel.empty() && kernel != kMixedMatmulKernels && !nn::IsMatmulKernelName(kernel)) {
+        std::vector<std::string> known;
+        for (nn::MatmulKernel k : nn::kMatmulKernels) known.emplace_back(nn::MatmulKernelName(k));
+        r.Fail(fmt::format("names the products' kernel \"{}\", which is none of {} or {}", kernel.substr(0, 40),
+                           fmt::join(known, ", "), kMixedMatmulKernels));
       }
     }
     IMBUE_RETURN_IF_ERROR(r.Finish());

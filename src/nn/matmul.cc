@@ -45,6 +45,13 @@ const char* MatmulKernelName(MatmulKernel kernel) {
   return "eigen";
 }
 
+bool IsMatmulKernelName(const std::string& name) {
+  for (MatmulKernel kernel : kMatmulKernels) {
+    if (name == MatmulKernelName(kernel)) return true;
+  }
+  return false;
+}
+
 MatmulKernel DefaultMatmulKernel() { return kBlockedBuilt ? MatmulKernel::kBlocked : MatmulKernel::kEigen; }
 
 void SetMatmulKernel(MatmulKernel kernel) {
@@ -229,12 +236,14 @@ void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index col0, Index co
 // depth 256 is 12 KB and stays in L1 while the kernel walks the row panels,
 // so packing B would only copy it.
 // A non-null epilogue (offset to this tile) finishes each entry as it is stored.
-template <bool kAccumulate, bool kLowerHalf, bool kColumnsContiguous>
+// kCols < 12 serves a product's last, narrower column panel, which would
+// otherwise compute zeros; a column's sums do not depend on its neighbours'.
+template <bool kAccumulate, bool kLowerHalf, bool kColumnsContiguous, int kCols = kTileCols>
 void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs, Index rhs_stride, float* c,
           Index ldc, Index rows, Index cols, const Epilogue* epilogue) {
-  __m512 upper[kTileCols];
-  __m512 lower[kTileCols];
-  for (Index j = 0; j < kTileCols; ++j) {
+  __m512 upper[kCols];
+  __m512 lower[kCols];
+  for (Index j = 0; j < kCols; ++j) {
     upper[j] = _mm512_setzero_ps();
     lower[j] = _mm512_setzero_ps();
   }
@@ -242,7 +251,7 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
     const __m512 a_upper = _mm512_loadu_ps(lhs + k * kTileRows);
     const __m512 a_lower = kLowerHalf ? _mm512_loadu_ps(lhs + k * kTileRows + 16) : _mm512_setzero_ps();
 #pragma GCC unroll 12
-    for (Index j = 0; j < kTileCols; ++j) {
+    for (Index j = 0; j < kCols; ++j) {
       const __m512 b = _mm512_set1_ps(kColumnsContiguous ? rhs[k + j * rhs_stride] : rhs[k * rhs_stride + j]);
       upper[j] = _mm512_fmadd_ps(a_upper, b, upper[j]);
       if constexpr (kLowerHalf) lower[j] = _mm512_fmadd_ps(a_lower, b, lower[j]);
@@ -269,10 +278,19 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
 
 using TileFn = void (*)(Index, const float*, const float*, Index, float*, Index, Index, Index, const Epilogue*);
 
-template <bool kColumnsContiguous>
+template <bool kColumnsContiguous, int kCols = kTileCols>
 TileFn TileFor(bool accumulate, Index rows) {
-  if (rows > 16) return accumulate ? &Tile<true, true, kColumnsContiguous> : &Tile<false, true, kColumnsContiguous>;
-  return accumulate ? &Tile<true, false, kColumnsContiguous> : &Tile<false, false, kColumnsContiguous>;
+  if (rows > 16) {
+    return accumulate ? &Tile<true, true, kColumnsContiguous, kCols> : &Tile<false, true, kColumnsContiguous, kCols>;
+  }
+  return accumulate ? &Tile<true, false, kColumnsContiguous, kCols> : &Tile<false, false, kColumnsContiguous, kCols>;
+}
+
+// The packed last panel's tile: the narrowest of 4, 8 and 12 columns that holds `cols`.
+TileFn PackedPanelTileFor(bool accumulate, Index rows, Index cols) {
+  if (cols <= 4) return TileFor<false, 4>(accumulate, rows);
+  if (cols <= 8) return TileFor<false, 8>(accumulate, rows);
+  return TileFor<false>(accumulate, rows);
 }
 
 // Packing buffers per thread, 64-byte aligned; they grow to the largest shape
@@ -429,7 +447,8 @@ void BlockedMatmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Ind
           const Epilogue tile_epilogue = simd::TileEpilogue(epilogue, row0 + ip, jp);
           const Epilogue* ends = finish ? &tile_epilogue : nullptr;
           if (jp >= full_cols) {
-            TileFor<false>(add, tile_rows)(steps, lhs, packed_rhs, kTileCols, tile, ldc, tile_rows, tile_cols, ends);
+            PackedPanelTileFor(add, tile_rows, tile_cols)(steps, lhs, packed_rhs, kTileCols, tile, ldc, tile_rows,
+                                                          tile_cols, ends);
           } else if (b.transposed) {
             TileFor<false>(add, tile_rows)(steps, lhs, b.data + jp + k0 * b.outer_stride, b.outer_stride, tile, ldc,
                                            tile_rows, tile_cols, ends);

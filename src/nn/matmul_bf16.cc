@@ -28,6 +28,11 @@
 
 namespace imbue::nn {
 
+// A stored column's pack is written by the pair of depth steps (2 columns) of
+// a plain operand, and by the 16-row half panel of a transposed one. Builds
+// without bf16 answer it too, so that a caller can size its steps alike.
+Eigen::Index Bf16LhsColumnUnit(bool transposed) { return transposed ? 16 : 2; }
+
 #if defined(__AVX512BF16__)
 namespace {
 
@@ -153,14 +158,17 @@ void PackRhs(const MatmulOperand& b, Index k0, Index depth, Index cols, uint32_t
 }
 
 // C[rows, cols] (+)= packed A panel [32, pairs] x packed B panel [pairs, 12]:
-// per pair, two loads of A, twelve broadcasts of B, 24 vdpbf16ps. kLowerHalf
-// off computes only the first 16 rows, as in the fp32 kernel.
-template <bool kAccumulate, bool kLowerHalf>
+// per pair, two loads of A, kCols broadcasts of B, 2 kCols vdpbf16ps.
+// kLowerHalf off computes only the first 16 rows, as in the fp32 kernel;
+// kCols < 12 serves a product's last, narrower column panel (paper-dual's
+// batch of 256 leaves 4 of 12), which would otherwise compute zeros. A column's
+// sums do not depend on its neighbours', so the bits are the same.
+template <bool kAccumulate, bool kLowerHalf, int kCols>
 void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restrict rhs, float* c, Index ldc,
           Index rows, Index cols, const Epilogue* epilogue) {
-  __m512 upper[kTileCols];
-  __m512 lower[kTileCols];
-  for (Index j = 0; j < kTileCols; ++j) {
+  __m512 upper[kCols];
+  __m512 lower[kCols];
+  for (Index j = 0; j < kCols; ++j) {
     upper[j] = _mm512_setzero_ps();
     lower[j] = _mm512_setzero_ps();
   }
@@ -169,7 +177,7 @@ void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restric
     const __m512bh a_lower = reinterpret_cast<__m512bh>(
         kLowerHalf ? _mm512_loadu_si512(lhs + q * kTileRows + 16) : _mm512_setzero_si512());
 #pragma GCC unroll 12
-    for (Index j = 0; j < kTileCols; ++j) {
+    for (Index j = 0; j < kCols; ++j) {
       const __m512bh b = reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(rhs[q * kTileCols + j])));
       upper[j] = _mm512_dpbf16_ps(upper[j], a_upper, b);
       if constexpr (kLowerHalf) lower[j] = _mm512_dpbf16_ps(lower[j], a_lower, b);
@@ -192,9 +200,17 @@ void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restric
 
 using TileFn = void (*)(Index, const uint32_t*, const uint32_t*, float*, Index, Index, Index, const Epilogue*);
 
-TileFn TileFor(bool accumulate, Index rows) {
-  if (rows > 16) return accumulate ? &Tile<true, true> : &Tile<false, true>;
-  return accumulate ? &Tile<true, false> : &Tile<false, false>;
+template <int kCols>
+TileFn TileWithColumns(bool accumulate, Index rows) {
+  if (rows > 16) return accumulate ? &Tile<true, true, kCols> : &Tile<false, true, kCols>;
+  return accumulate ? &Tile<true, false, kCols> : &Tile<false, false, kCols>;
+}
+
+// The narrowest of 4, 8 and 12 columns that holds `cols`.
+TileFn TileFor(bool accumulate, Index rows, Index cols) {
+  if (cols <= 4) return TileWithColumns<4>(accumulate, rows);
+  if (cols <= 8) return TileWithColumns<8>(accumulate, rows);
+  return TileWithColumns<kTileCols>(accumulate, rows);
 }
 
 // Per thread, 64-byte aligned, grown to the largest shape seen and reused.
@@ -347,7 +363,7 @@ void Bf16Product(Index m, Index depth, const MatmulOperand& b, float* c, Index l
         for (Index ip = 0; ip < rows; ip += kTileRows) {
           const Index tile_rows = std::min(kTileRows, rows - ip);
           const Epilogue tile_epilogue = simd::TileEpilogue(epilogue, row0 + ip, jp);
-          TileFor(add, tile_rows)(pairs, packed_lhs + ip * pairs, packed_rhs + jp * pairs, c + (row0 + ip) + jp * ldc,
+          TileFor(add, tile_rows, tile_cols)(pairs, packed_lhs + ip * pairs, packed_rhs + jp * pairs, c + (row0 + ip) + jp * ldc,
                                   ldc, tile_rows, tile_cols, finish ? &tile_epilogue : nullptr);
         }
       }
@@ -401,8 +417,6 @@ void PrepareBf16Lhs(const MatmulOperand& a, Bf16PackedLhs* packed) {
   packed->words.resize(RoundUp(a.op_rows(), kTileRows) * Pairs(a.op_cols()));
 }
 
-Eigen::Index Bf16LhsColumnUnit(bool transposed) { return transposed ? 16 : 2; }
-
 void PackBf16LhsColumns(const MatmulOperand& a, Index first, Index last, Bf16PackedLhs* packed) {
   const Index unit = Bf16LhsColumnUnit(a.transposed);
   if (packed->rows != a.op_rows() || packed->depth != a.op_cols() || packed->transposed != a.transposed ||
@@ -427,43 +441,38 @@ void Bf16MatmulPackedLhs(const Bf16PackedLhs& a, const MatmulOperand& b, float* 
 
 #else
 
-bool Bf16MatmulAvailable() { return false; }
+namespace {
 
-void PackBf16Matrix(const MatmulOperand&, Bf16PackedMatrix*) {
-  throw std::invalid_argument(
-      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+// Every bf16 entry point of a build without AVX512-BF16 refuses alike.
+[[noreturn]] void RefuseWithoutBf16(const char* what) {
+  throw std::invalid_argument(std::string(what) +
+                              " needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
 }
 
+}  // namespace
+
+bool Bf16MatmulAvailable() { return false; }
+
+void PackBf16Matrix(const MatmulOperand&, Bf16PackedMatrix*) { RefuseWithoutBf16("bf16 packing"); }
+
 void Bf16MatrixVector(const Bf16PackedMatrix&, const float*, float*, const Epilogue&) {
-  throw std::invalid_argument(
-      "the bf16 matrix-vector product needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+  RefuseWithoutBf16("the bf16 matrix-vector product");
 }
 
 void Bf16Matmul(const MatmulOperand&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
-  throw std::invalid_argument(
-      "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+  RefuseWithoutBf16("the bf16 matrix kernel");
 }
 
-void PackBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) {
-  throw std::invalid_argument(
-      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
-}
+void PackBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) { RefuseWithoutBf16("bf16 packing"); }
 
-void PrepareBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) {
-  throw std::invalid_argument(
-      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
-}
-
-Eigen::Index Bf16LhsColumnUnit(bool transposed) { return transposed ? 16 : 2; }
+void PrepareBf16Lhs(const MatmulOperand&, Bf16PackedLhs*) { RefuseWithoutBf16("bf16 packing"); }
 
 void PackBf16LhsColumns(const MatmulOperand&, Eigen::Index, Eigen::Index, Bf16PackedLhs*) {
-  throw std::invalid_argument(
-      "bf16 packing needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+  RefuseWithoutBf16("bf16 packing");
 }
 
 void Bf16MatmulPackedLhs(const Bf16PackedLhs&, const MatmulOperand&, float*, Eigen::Index, bool, const Epilogue&) {
-  throw std::invalid_argument(
-      "the bf16 matrix kernel needs a build for a CPU with AVX512-BF16 (IMBUE_NATIVE=ON on such a machine)");
+  RefuseWithoutBf16("the bf16 matrix kernel");
 }
 
 #endif

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -83,6 +84,8 @@ Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer&
       ++tail_count;
     }
   }
+  // A new run and every resume record their kernel before any summary.
+  if (log.matmul_kernel.empty()) throw std::logic_error("WriteSummary: the run's log records no kernel");
   // The iterations run: the budget, or fewer where the stopping rule ended the run.
   const int64_t iterations = trainer.iteration();
   nlohmann::json summary = {
@@ -101,7 +104,7 @@ Status WriteSummary(const RunConfig& config, const fs::path& dir, const Trainer&
       {"update_seconds", log.update_seconds},
       {"seconds_per_iteration", log.wall_seconds / static_cast<double>(std::max<int64_t>(iterations, 1))},
       // What "auto" or "fastest" became, in every session (or "mixed"): the kernel rounds the products.
-      {"matmul_kernel", log.matmul_kernel.empty() ? std::string(ResolvedMatmulName(config.train)) : log.matmul_kernel},
+      {"matmul_kernel", log.matmul_kernel},
       {"final_train_return", tail_count > 0 ? tail_sum / tail_count : 0.0},
       {"final_test_return", std::isnan(log.last_test_return) ? 0.0 : log.last_test_return},
       {"files", {"config.toml", "metrics.csv", "checkpoint.bin", "summary.json"}},

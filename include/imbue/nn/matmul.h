@@ -39,8 +39,12 @@
 namespace imbue::nn {
 
 enum class MatmulKernel { kEigen, kBlocked, kBf16 };
+// Every kernel, in the order messages list them.
+inline constexpr MatmulKernel kMatmulKernels[] = {MatmulKernel::kEigen, MatmulKernel::kBlocked, MatmulKernel::kBf16};
 // "eigen", "blocked", "bf16": as train.matmul names them.
 const char* MatmulKernelName(MatmulKernel kernel);
+// Whether `name` is one of those names.
+bool IsMatmulKernelName(const std::string& name);
 
 // What a product computes in a network's step (layers.h): y = W x, the
 // input gradient W^T dy, or the weight gradient dy x^T; or an actor's
