@@ -53,19 +53,42 @@ TEST(FusedStep, GivesTheSeparatePassesBits) {
 }
 
 TEST(FusedStep, NamesANonFiniteGradientInAnyChunk) {
+  const float kInfinity = std::numeric_limits<float>::infinity();
   for (double clip : {0.0, 0.5}) {
     for (Eigen::Index where : {Eigen::Index{0}, Eigen::Index{50000}, Eigen::Index{-1}}) {
-      Mlp network = Network(3), target = Network(4);
-      Adam adam({1e-3}, network.num_parameters());
-      FillGradients(network, 5);
-      const Eigen::Index index = where < 0 ? network.num_parameters() - 1 : where;
-      network.gradients()[index] = std::numeric_limits<float>::infinity();
-      const StepChecks checks = StepAndSoftUpdate(network, adam, clip, 0.06f, target);
-      EXPECT_FALSE(checks.gradients_finite) << "clip " << clip << ", gradient " << index;
-      // Adam turns an infinite gradient into a NaN step, without clipping; a
-      // clipped one becomes a NaN gradient too (inf * 0).
-      EXPECT_FALSE(checks.parameters_finite) << "clip " << clip << ", gradient " << index;
+      for (float bad : {kInfinity, -kInfinity, std::numeric_limits<float>::quiet_NaN()}) {
+        Mlp network = Network(3), target = Network(4);
+        Adam adam({1e-3}, network.num_parameters());
+        FillGradients(network, 5);
+        const Eigen::Index index = where < 0 ? network.num_parameters() - 1 : where;
+        network.gradients()[index] = bad;
+        const StepChecks checks = StepAndSoftUpdate(network, adam, clip, 0.06f, target);
+        EXPECT_FALSE(checks.gradients_finite) << "clip " << clip << ", gradient " << index << " = " << bad;
+        // Adam turns a non-finite gradient into a NaN step, without clipping;
+        // a clipped one becomes a NaN gradient too (inf * 0).
+        EXPECT_FALSE(checks.parameters_finite) << "clip " << clip << ", gradient " << index << " = " << bad;
+      }
     }
+  }
+}
+
+TEST(FusedStep, NonFiniteParametersDoNotBlameFiniteGradients) {
+  // The gradients are checked only in chunks whose parameters came out non-finite;
+  // a parameter that was already infinite, or a finite gradient whose square
+  // overflows the second moment, must not flag them.
+  for (double clip : {0.0, 0.5}) {
+    Mlp network = Network(3), target = Network(4);
+    Adam adam({1e-3}, network.num_parameters());
+    FillGradients(network, 5);
+    network.parameters()[50000] = std::numeric_limits<float>::infinity();
+    network.gradients()[70000] = 3e38f;
+    const StepChecks checks = StepAndSoftUpdate(network, adam, clip, 0.06f, target);
+    EXPECT_TRUE(checks.gradients_finite) << "clip " << clip;
+    EXPECT_FALSE(checks.parameters_finite) << "clip " << clip;
+    // Unclipped, that huge gradient's step is NaN too (Eigen's vectorized square
+    // root of the overflowed moment), so a second chunk's gradients are read
+    // and found finite; clipped, the infinite norm scales every gradient to 0.
+    if (clip == 0.0) EXPECT_FALSE(std::isfinite(network.parameters()[70000]));
   }
 }
 

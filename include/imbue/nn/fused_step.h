@@ -26,9 +26,9 @@ inline constexpr Eigen::Index kStepChunk = 8192;
 
 // Entries [begin, end) of the step, for one thread's range: chunk by chunk,
 // prepare(b, n) readies the gradients of [b, b + n) (the batch split sums its
-// parts' there; nothing for one network), then the gradients are checked
-// (where check_gradients), the step is taken, the parameters checked and
-// soft-updated into target_parameters. Chunks end at multiples of
+// parts' there; nothing for one network), the step is taken, the parameters
+// checked (and, where they are not finite and check_gradients, the
+// gradients) and soft-updated into target_parameters. Chunks end at multiples of
 // kStepChunk, so every chunk but the range's first starts aligned and Eigen
 // evaluates each entry as it would over the whole range: the same bits.
 // optimizer.BeginStep() comes first, once, on one thread.
@@ -42,9 +42,14 @@ StepChecks StepRangeAndSoftUpdate(Vector<S>& parameters, const Vector<S>& gradie
   while (begin < end) {
     const Eigen::Index count = std::min(end, (begin / kStepChunk + 1) * kStepChunk) - begin;
     prepare(begin, count);
-    if (check_gradients && !AllFinite(gradients.segment(begin, count))) checks.gradients_finite = false;
     optimizer.StepRange(parameters, gradients, begin, count);
-    if (!AllFinite(parameters.segment(begin, count))) checks.parameters_finite = false;
+    if (!AllFinite(parameters.segment(begin, count))) {
+      checks.parameters_finite = false;
+      // Only such a chunk can hold a non-finite gradient: NaN or an infinity
+      // in Adam's moments makes m / sqrt(v) NaN, so its parameter NaN. The
+      // flags are those of checking every chunk's gradients, for half the reads.
+      if (check_gradients && !AllFinite(gradients.segment(begin, count))) checks.gradients_finite = false;
+    }
     SoftUpdateRange(parameters, tau, target_parameters, begin, count);
     finish(begin, count);
     begin += count;
