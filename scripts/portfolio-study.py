@@ -13,6 +13,8 @@ import os
 import statistics
 import subprocess
 
+from study_format import mean_sd
+
 PRESETS = ["advisors", "household"]
 # The same learner with no personality: lambda 0 and no mask (masked_kl at lambda 0 would still forbid).
 PLAIN = ["algo.lambda=0", "algo.regularizer=\"per_state_kl\""]
@@ -41,13 +43,6 @@ def train(args, preset, seed, plain):
         with open(path) as f:
             evaluations[policy] = json.load(f)
     return {"summary": summary, "eval": evaluations}
-
-
-def mean_sd(values, digits, scale=1.0, suffix=""):
-    values = [v * scale for v in values]
-    if len(values) == 1:
-        return f"{values[0]:.{digits}f}{suffix}"
-    return f"{statistics.mean(values):.{digits}f} ± {statistics.stdev(values):.{digits}f}{suffix}"
 
 
 def money(values):

@@ -12,6 +12,8 @@ import os
 import statistics
 import subprocess
 
+from study_format import mean_sd
+
 PRESETS = ["spread", "spread-characterized"]
 
 
@@ -50,12 +52,6 @@ def figures(evaluation):
         "collisions": sum(a["collisions_per_episode"] for a in agents) / 2,  # Each collision counts for both agents.
         "forbidden": sum(a["forbidden_actions"] for a in agents),
     }
-
-
-def mean_sd(values, digits):
-    if len(values) == 1:
-        return f"{values[0]:.{digits}f}"
-    return f"{statistics.mean(values):.{digits}f} ± {statistics.stdev(values):.{digits}f}"
 
 
 def main():
