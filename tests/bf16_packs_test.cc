@@ -48,7 +48,8 @@ TEST(Bf16PackedLhs, AProductFromAPackIsBf16MatmulsBitForBit) {
   int checked = 0;
   for (bool transposed : {false, true}) {
     // Rows around a 32-row panel and a 128-row block; depths odd and even
-    // around the 512-step depth block.
+    // around the 512-step depth block. 300 x 1030 is packed with streaming
+    // stores, the rest with plain ones.
     for (Index rows : {1, 15, 16, 17, 33, 129, 300}) {
       for (Index depth : {1, 2, 3, 31, 511, 512, 513, 1030}) {
         const StoredOperand a = Operand(rows, depth, transposed, 100 * rows + depth);
@@ -83,7 +84,8 @@ TEST(Bf16PackedLhs, PackedInPiecesItIsTheWholePack) {
   if (!Bf16MatmulAvailable()) GTEST_SKIP() << "this build has no bf16 kernel";
   Rng rng(7);
   for (bool transposed : {false, true}) {
-    for (Index rows : {16, 17, 129, 300}) {
+    // 700 x 700 (paper-dual's layer) and larger packs are written with streaming stores.
+    for (Index rows : {16, 17, 129, 300, 700}) {
       for (Index depth : {4, 33, 513, 700}) {
         const StoredOperand a = Operand(rows, depth, transposed, rows + depth);
         Bf16PackedLhs whole, pieces;

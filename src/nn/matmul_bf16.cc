@@ -70,7 +70,8 @@ inline __m512 ContiguousPairs(const float* source, Index steps) {
 // Writes `count` (<= 16) stored vectors of `depth` contiguous floats
 // (source(v) + k) as pair rows: target[q * stride + v] holds steps 2q and
 // 2q + 1 of vector v, for v < width (zero for count <= v < width).
-template <class Source>
+// kStream writes with streaming stores; it needs a width of 16 and aligned rows.
+template <bool kStream = false, class Source>
 void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target, Index stride, Index width) {
   const __mmask16 width_mask = RowMask(width);
   for (Index k0 = 0; k0 < depth; k0 += 32) {
@@ -79,7 +80,12 @@ void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target
     for (Index v = 0; v < 16; ++v) block[v] = v < count ? ContiguousPairs(source(v) + k0, steps) : _mm512_setzero_ps();
     Transpose16x16(block);
     for (Index w = 0; w < Pairs(steps); ++w) {
-      _mm512_mask_storeu_ps(reinterpret_cast<float*>(target + (k0 / 2 + w) * stride), width_mask, block[w]);
+      float* line = reinterpret_cast<float*>(target + (k0 / 2 + w) * stride);
+      if constexpr (kStream) {
+        _mm512_stream_ps(line, block[w]);
+      } else {
+        _mm512_mask_storeu_ps(line, width_mask, block[w]);
+      }
     }
   }
 }
@@ -95,7 +101,9 @@ struct ColumnRange {
 // Rows [row0, row0 + rows) x depth [k0, k0 + depth) of op(A) as 32-row
 // panels of pair words: panel p holds Pairs(depth) x 32 words, zero past the
 // last row and, for an odd depth, in the last pair's high halves. Only the
-// words that come from stored columns in `part` are written.
+// words that come from stored columns in `part` are written; with streaming
+// stores where kStream (PackLhsPart says when).
+template <bool kStream = false>
 __attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out,
              ColumnRange part = {}) {
   const Index pairs = Pairs(depth);
@@ -114,7 +122,11 @@ __attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index
         const __m512 odd =
             has_odd ? _mm512_maskz_loadu_ps(mask, even_column + a.outer_stride + r) : _mm512_setzero_ps();
         uint32_t* panel = out + (r / kTileRows) * kTileRows * pairs;
-        _mm512_storeu_si512(panel + q * kTileRows + r % kTileRows, PairWords(even, odd));
+        if constexpr (kStream) {
+          _mm512_stream_si512(reinterpret_cast<__m512i*>(panel + q * kTileRows + r % kTileRows), PairWords(even, odd));
+        } else {
+          _mm512_storeu_si512(panel + q * kTileRows + r % kTileRows, PairWords(even, odd));
+        }
       }
     }
     return;
@@ -128,7 +140,7 @@ __attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index
       const Index first_row = row0 + p + half;
       if (first_row < part.first || (first_row >= part.last && part.last < a.cols)) continue;
       const auto row = [&](Index v) { return a.data + k0 + (first_row + v) * a.outer_stride; };
-      PairTransposeInto(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
+      PairTransposeInto<kStream>(row, std::clamp<Index>(valid - half, 0, 16), depth, panel + half, kTileRows, 16);
     }
   }
 }
@@ -389,7 +401,19 @@ void Bf16Matmul(const MatmulOperand& a, const MatmulOperand& b, float* c, Index 
 
 namespace {
 
-void PackLhsPart(const MatmulOperand& a, ColumnRange part, Bf16PackedLhs* packed) {
+// A pack this large is written with streaming stores, which skip the read
+// of each line a store would make and keep the pack out of the caches: the
+// rest of an update step (a network's parameters, moments and gradients, 2 MB
+// each for paper-dual's 700-wide layers) passes through them before a
+// product reads the pack, so it would be evicted unread anyway. Measured on
+// paper-dual, the update is 3% faster for it. A smaller pack stays cached.
+constexpr Index kStreamedPackWords = Index{1} << 17;  // 512 KB
+// Streaming stores need whole, aligned 64-byte lines: every panel and half
+// panel a pack holds starts at a multiple of 16 words from an aligned start.
+static_assert(EIGEN_MAX_ALIGN_BYTES >= 64, "the packs' streaming stores need 64-byte aligned words");
+
+template <bool kStream>
+void PackLhsBlocks(const MatmulOperand& a, ColumnRange part, Bf16PackedLhs* packed) {
   const Index m = a.op_rows();
   const Index depth = a.op_cols();
   for (Index k0 = 0; k0 < depth; k0 += kDepthBlock) {
@@ -397,10 +421,21 @@ void PackLhsPart(const MatmulOperand& a, ColumnRange part, Bf16PackedLhs* packed
     if (!a.transposed && (part.last <= k0 || part.first >= k0 + steps)) continue;
     for (Index row0 = 0; row0 < m; row0 += kRowBlock) {
       if (a.transposed && (part.first >= row0 + kRowBlock || (part.last <= row0 && part.last < a.cols))) continue;
-      PackLhs(a, row0, std::min(kRowBlock, m - row0), k0, steps,
-              packed->words.data() + PackedLhsOffset(m, k0, row0, Pairs(steps)), part);
+      PackLhs<kStream>(a, row0, std::min(kRowBlock, m - row0), k0, steps,
+                       packed->words.data() + PackedLhsOffset(m, k0, row0, Pairs(steps)), part);
     }
   }
+}
+
+void PackLhsPart(const MatmulOperand& a, ColumnRange part, Bf16PackedLhs* packed) {
+  if (static_cast<Index>(packed->words.size()) < kStreamedPackWords) {
+    PackLhsBlocks<false>(a, part, packed);
+    return;
+  }
+  PackLhsBlocks<true>(a, part, packed);
+  // Streaming stores are ordered by nothing else: fence them before another
+  // thread, or a product on this one, may read the pack.
+  _mm_sfence();
 }
 
 }  // namespace
