@@ -104,8 +104,8 @@ struct ColumnRange {
 // words that come from stored columns in `part` are written; with streaming
 // stores where kStream (PackLhsPart says when).
 template <bool kStream = false>
-__attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0, Index depth, uint32_t* out,
-             ColumnRange part = {}) {
+__attribute__((always_inline)) inline void PackLhs(const MatmulOperand& a, Index row0, Index rows, Index k0,
+                                                   Index depth, uint32_t* out, ColumnRange part = {}) {
   const Index pairs = Pairs(depth);
   if (!a.transposed) {
     // Depth step k is stored column k: a contiguous run of it. Two columns'
@@ -375,8 +375,9 @@ void Bf16Product(Index m, Index depth, const MatmulOperand& b, float* c, Index l
         for (Index ip = 0; ip < rows; ip += kTileRows) {
           const Index tile_rows = std::min(kTileRows, rows - ip);
           const Epilogue tile_epilogue = simd::TileEpilogue(epilogue, row0 + ip, jp);
-          TileFor(add, tile_rows, tile_cols)(pairs, packed_lhs + ip * pairs, packed_rhs + jp * pairs, c + (row0 + ip) + jp * ldc,
-                                  ldc, tile_rows, tile_cols, finish ? &tile_epilogue : nullptr);
+          TileFor(add, tile_rows, tile_cols)(pairs, packed_lhs + ip * pairs, packed_rhs + jp * pairs,
+                                             c + (row0 + ip) + jp * ldc, ldc, tile_rows, tile_cols,
+                                             finish ? &tile_epilogue : nullptr);
         }
       }
     }
