@@ -30,6 +30,7 @@ add_executable(imbue_tests
   fused_step_test.cc
   memory_test.cc
   vector_env_test.cc
+  files_test.cc
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)
@@ -47,6 +48,11 @@ if(NOT IMBUE_SANITIZE)
   target_link_libraries(imbue_allocation_test PRIVATE imbue GTest::gtest_main)
   target_compile_definitions(imbue_allocation_test PRIVATE IMBUE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(imbue_allocation_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)
+
+  # Its own binary: it changes the process's malloc settings.
+  add_executable(imbue_huge_page_heap_test huge_page_heap_test.cc)
+  target_link_libraries(imbue_huge_page_heap_test PRIVATE imbue GTest::gtest_main)
+  gtest_discover_tests(imbue_huge_page_heap_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60 LABELS unit)
 endif()
 
 # SIGKILL, SIGTERM and SIGINT at random moments of real runs, each resumed and
