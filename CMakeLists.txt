@@ -33,6 +33,7 @@ find_package(CLI11 REQUIRED)
 
 add_library(imbue
   src/core/thread_team.cc
+  src/core/huge_page_heap.cc
   src/nn/matmul.cc
   src/nn/matmul_bf16.cc
   src/env/env.cc

@@ -37,6 +37,7 @@
 #include <filesystem>
 
 #include "imbue/analysis/characterization.h"
+#include "imbue/core/huge_page_heap.h"
 #include "imbue/config/config.h"
 #include "imbue/io/checkpoint.h"
 #include "imbue/io/files.h"
@@ -491,6 +492,9 @@ int RunPlot(const PlotArgs& args, const char* argv0) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Before anything large is allocated: the networks' arrays then fault in
+  // 2 MB at a time (include/imbue/core/huge_page_heap.h).
+  imbue::ReserveHeapOnHugePages(size_t{256} << 20);
   CLI::App app{
       "imbue: multi-agent DDPG whose actors are regularized toward a prior over actions,\n"
       "so that each agent's behaviour is characterized by design (e.g. 'never turn left').\n\n"

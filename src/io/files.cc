@@ -2,13 +2,12 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include <fmt/format.h>
 
@@ -135,14 +134,40 @@ Status WriteFileAtomically(const std::string& path, std::string_view contents) {
 }
 
 StatusOr<std::string> ReadFile(const std::string& path) {
-  // An ifstream opens a directory and reads it as empty: say what it is.
+  // A directory opens, and reads as an error or as empty: say what it is.
   if (std::filesystem::is_directory(path)) return Status::Error(fmt::format("{}: is a directory, not a file", path));
-  std::ifstream file(path, std::ios::binary);
-  if (!file) return Status::Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
-  std::ostringstream buffer;
-  buffer << file.rdbuf();
-  if (file.bad()) return Status::Error(fmt::format("{}: read failed", path));
-  return buffer.str();
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return Status::Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
+  // Read into a string of the file's size: one allocation and no copy. (A
+  // stream into an ostringstream doubled its buffer and then copied it out:
+  // about three times a 40 MB checkpoint at the peak.) What a file gains
+  // while it is read, or a pipe's contents, is appended after.
+  struct stat info {};
+  std::string contents;
+  if (::fstat(fd, &info) == 0 && S_ISREG(info.st_mode)) contents.resize(static_cast<size_t>(info.st_size));
+  size_t size = 0;
+  char spill[1 << 16];
+  while (true) {
+    const bool room = size < contents.size();
+    const ssize_t got =
+        room ? ::read(fd, contents.data() + size, contents.size() - size) : ::read(fd, spill, sizeof spill);
+    if (got < 0) {
+      if (errno == EINTR) continue;
+      const int error = errno;
+      ::close(fd);
+      return Status::Error(fmt::format("{}: read failed: {}", path, std::strerror(error)));
+    }
+    if (got == 0) break;
+    if (room) {
+      size += static_cast<size_t>(got);
+    } else {
+      contents.append(spill, static_cast<size_t>(got));
+      size = contents.size();
+    }
+  }
+  ::close(fd);
+  contents.resize(size);
+  return contents;
 }
 
 }  // namespace imbue
