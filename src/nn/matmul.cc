@@ -243,6 +243,7 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
           Index ldc, Index rows, Index cols, const Epilogue* epilogue) {
   __m512 upper[kCols];
   __m512 lower[kCols];
+#pragma GCC unroll 12
   for (Index j = 0; j < kCols; ++j) {
     upper[j] = _mm512_setzero_ps();
     lower[j] = _mm512_setzero_ps();
@@ -259,7 +260,12 @@ void Tile(Index depth, const float* __restrict lhs, const float* __restrict rhs,
   }
   const __mmask16 upper_mask = RowMask(rows);
   const __mmask16 lower_mask = RowMask(rows - 16);
-  for (Index j = 0; j < cols; ++j) {
+  // Unrolled to constant indices, so the accumulators stay registers: a
+  // loop to the run-time `cols` made them a stack array, zeroed by two
+  // memset calls per tile (3-5% of a product's time).
+#pragma GCC unroll 12
+  for (Index j = 0; j < kCols; ++j) {
+    if (j == cols) break;
     float* column = c + j * ldc;
     if constexpr (kAccumulate) {
       upper[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(upper_mask, column), upper[j]);

@@ -180,6 +180,7 @@ void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restric
           Index rows, Index cols, const Epilogue* epilogue) {
   __m512 upper[kCols];
   __m512 lower[kCols];
+#pragma GCC unroll 12
   for (Index j = 0; j < kCols; ++j) {
     upper[j] = _mm512_setzero_ps();
     lower[j] = _mm512_setzero_ps();
@@ -197,7 +198,12 @@ void Tile(Index pairs, const uint32_t* __restrict lhs, const uint32_t* __restric
   }
   const __mmask16 upper_mask = RowMask(rows);
   const __mmask16 lower_mask = RowMask(rows - 16);
-  for (Index j = 0; j < cols; ++j) {
+  // Unrolled to constant indices, so the accumulators stay registers: a
+  // loop to the run-time `cols` made them a stack array, zeroed by two
+  // memset calls per tile (3-5% of a product's time).
+#pragma GCC unroll 12
+  for (Index j = 0; j < kCols; ++j) {
+    if (j == cols) break;
     float* column = c + j * ldc;
     if constexpr (kAccumulate) upper[j] = _mm512_add_ps(_mm512_maskz_loadu_ps(upper_mask, column), upper[j]);
     if (epilogue != nullptr) upper[j] = simd::FinishEntries(*epilogue, upper[j], upper_mask, 0, j);
