@@ -73,6 +73,8 @@ inline __m512 ContiguousPairs(const float* source, Index steps) {
 // kStream writes with streaming stores; it needs a width of 16 and aligned rows.
 template <bool kStream = false, class Source>
 void PairTransposeInto(Source source, Index count, Index depth, uint32_t* target, Index stride, Index width) {
+  // A streaming store writes a whole line: narrower rows would overwrite their neighbours.
+  if (kStream && width != 16) throw std::logic_error("PairTransposeInto: streaming stores need rows 16 words wide");
   const __mmask16 width_mask = RowMask(width);
   for (Index k0 = 0; k0 < depth; k0 += 32) {
     const Index steps = std::min<Index>(32, depth - k0);

@@ -24,9 +24,9 @@
 //
 // Format 4 differs only in RLOG, which ends at the last check (it does not
 // say which kernel computed). Format 3 differs from 4 only in RLOG, which
-// ends at the sessions (no run of it had a stopping rule). Format 2 differs from 3 only in ENVS: it has no kind
-// (every format-2 run trained on the grid) and holds the two grid states,
-// which the grid reads unchanged.
+// ends at the sessions (no run of it had a stopping rule). Format 2 differs
+// from 3 only in ENVS: it has no kind (every format-2 run trained on the
+// grid) and holds the two grid states, which the grid reads unchanged.
 
 #include <cstdint>
 #include <string>
