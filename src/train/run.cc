@@ -509,15 +509,18 @@ StatusOr<LoadedRun> LoadRunDirectory(const std::string& run_dir) {
   // no training could have reached, is refused here too, not evaluated. A run
   // on an environment this process cannot make (a Python one not given) has
   // its config and model checked, which is all that can be.
+  // The checked trainer's model is the run's: built once, not again for the caller.
+  LoadedRun run;
   if ((*config).env->CanMake()) {
-    IMBUE_RETURN_IF_ERROR(RestoreCheckedTrainer(*config, config_path, checkpoint, checkpoint_path).status());
+    StatusOr<std::unique_ptr<Trainer>> trainer = RestoreCheckedTrainer(*config, config_path, checkpoint, checkpoint_path);
+    if (!trainer.ok()) return trainer.status();
+    run.maddpg = std::move(**trainer).ReleaseModel();
   } else {
     IMBUE_RETURN_IF_ERROR(CheckTrainedWith(*config, config_path, checkpoint, checkpoint_path));
+    run.maddpg = MakeModel(*config);
+    IMBUE_RETURN_IF_ERROR(RestoreCheckpointModel(checkpoint, *run.maddpg).Prefixed(checkpoint_path));
   }
-  LoadedRun run;
   run.config = std::move(*config);
-  run.maddpg = MakeModel(run.config);
-  IMBUE_RETURN_IF_ERROR(RestoreCheckpointModel(checkpoint, *run.maddpg).Prefixed(checkpoint_path));
   return run;
 }
 

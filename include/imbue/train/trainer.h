@@ -91,6 +91,9 @@ class Trainer {
   const RunConfig& config() const { return config_; }
   const EnvSpec& spec() const { return config_.env_spec(); }
   Maddpg& maddpg() { return *maddpg_; }
+  // The model, handed to a caller done with training (evaluation reads a
+  // run back through a trainer, which checks it): the trainer keeps none.
+  std::unique_ptr<Maddpg> ReleaseModel() && { return std::move(maddpg_); }
   const MultiAgentEnv& env() const { return *env_; }
 
  private:
