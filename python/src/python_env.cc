@@ -316,6 +316,13 @@ EnvKind PythonEnvKind() {
                                       "as its config.toml says), not on the {} given",
                                       spec.name, spec.agents.size(), spec.spec.action_names.size(), live.name));
       }
+      // Another horizon would resume a different training (the learner
+      // bootstraps at it) and characterize other episodes than the run's.
+      if (live.spec.max_steps != spec.spec.max_steps) {
+        throw ConfigError(fmt::format("env.max_steps: the run was trained on {} with a horizon of {} steps, the "
+                                      "environment given has {} (max_steps= or its max_steps attribute)",
+                                      spec.name, spec.spec.max_steps, live.spec.max_steps));
+      }
       return attached_definition;
     }
     py::gil_scoped_acquire gil;

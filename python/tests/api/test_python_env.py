@@ -109,3 +109,63 @@ def test_a_class_is_a_factory(tmp_path, config_path):
     assert run.outcome["iteration"] == 3
     metrics = run.metrics()
     assert metrics["iteration"].dtype == np.int64 and metrics["iteration"].tolist() == [1, 2, 3]
+
+
+class Corridor:
+    """Two walkers on a line, without a max_steps attribute: the horizon is
+    the caller's to give, once."""
+
+    possible_agents = ["near", "far"]
+
+    def observation_space(self, agent):
+        return imbue.spaces.Box(0.0, 1.0, (2,))
+
+    def action_space(self, agent):
+        return imbue.spaces.Discrete(3)  # back, stay, forward
+
+    def reset(self, seed=None, options=None):
+        self.agents = list(self.possible_agents)
+        self.position = {"near": 0, "far": 0}
+        self.t = 0
+        return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def _observe(self, agent):
+        return np.array([self.position[agent] / 6, self.t / 10], dtype=np.float32)
+
+    def step(self, actions):
+        self.t += 1
+        for agent, action in actions.items():
+            self.position[agent] = min(6, max(0, self.position[agent] + int(action) - 1))
+        rewards = {a: 1.0 if self.position[a] == 6 else -0.1 for a in actions}
+        terminations = {a: self.position[a] == 6 for a in actions}
+        truncations = {a: False for a in actions}
+        observations = {a: self._observe(a) for a in actions}
+        self.agents = [a for a in self.agents if not terminations[a]]
+        return observations, rewards, terminations, truncations, {a: {} for a in actions}
+
+
+def test_a_run_carries_its_environment_and_its_horizon(tmp_path):
+    agents = [{"prior": [0.0, 0.3, 0.7]}, {"prior": [0.2, 0.4, 0.4]}]
+    settings = {"train.iterations": 8, "train.steps_per_iteration": 32, "train.test_interval": 4,
+                "train.checkpoint_interval": 4, "algo.hidden_width": 16}
+    run = imbue.train(env=Corridor, agents=agents, max_steps=9, overrides=settings, out=tmp_path / "a",
+                      progress=False)
+    assert run.config_dict["env"]["max_steps"] == 9
+    # The Run from imbue.train evaluates with the environment it was trained on.
+    carried = imbue.evaluate(run, episodes=4)
+    assert carried == run.evaluate(episodes=4)
+    # A run directory with the environment given again: the recorded horizon, not a second max_steps=.
+    assert imbue.evaluate(tmp_path / "a", episodes=4, env=Corridor) == carried
+    assert all(t["steps"] <= 9 for t in imbue.evaluate(run, episodes=4, trajectories=True)["trajectories"])
+    # Another horizon would characterize other episodes, or resume another training: refused, by name.
+    with pytest.raises(imbue.Error, match="horizon of 9 steps, the environment given has 12"):
+        imbue.evaluate(tmp_path / "a", episodes=4, env=Corridor, max_steps=12)
+    stopped = imbue.train(env=Corridor, agents=agents, max_steps=9, overrides=settings, out=tmp_path / "b",
+                          progress=lambda p: p["iteration"] < 4)
+    assert stopped.outcome["iteration"] == 4
+    with pytest.raises(imbue.Error, match="horizon of 9 steps, the environment given has 5"):
+        imbue.resume(tmp_path / "b", progress=False, env=Corridor, max_steps=5)
+    resumed = imbue.resume(stopped, progress=False)  # the stopped Run still holds its environment
+    assert resumed.outcome["iteration"] == 8
+    # (Not the same bits as straight through: a Python environment restarts its episode on a resume.)
+    assert imbue.evaluate(resumed, episodes=4)["episodes"] == 4
