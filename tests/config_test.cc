@@ -341,6 +341,13 @@ TEST(Config, PriorMustBeAProbabilityVector) {
   EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
   error = ParseError("[[agents]]\nprior = [0.1, 0.3, 0.4]\n");  // Sums to 0.8.
   EXPECT_NE(error.find("agents[0].prior"), std::string::npos) << error;
+  // The sum as written, not its binary expansion (0.1 + 0.2 is 0.30000000000000004 in double).
+  error = ParseError("[[agents]]\nprior = [0.1, 0.2, 0.0]\n");
+  EXPECT_NE(error.find("they sum to 0.3"), std::string::npos) << error;
+  EXPECT_EQ(error.find("0.3000"), std::string::npos) << error;
+  error = ParseError("[[agents]]\nprior = [0.3, 0.3, 0.399998]\n");  // Off by 2e-6: still told apart from 1.
+  EXPECT_NE(error.find("they sum to 0.999998"), std::string::npos) << error;
+  EXPECT_EQ(error.find("0.9999979"), std::string::npos) << error;
   error = ParseError("[[agents]]\nprior = [0.0, 0.6, 0.4]\n[[agents]]\nprior = [1.5, -0.5, 0.0]\n");
   EXPECT_NE(error.find("agents[1].prior"), std::string::npos) << error;
   error = ParseError("[[agents]]\nprior = [0.0, \"a\", 0.4]\n");

@@ -52,7 +52,7 @@ void ReadAgents(const toml::node& node, RunConfig& config) {
       sum += p;
     }
     if (std::abs(sum - 1.0) > 1e-6) {
-      reader.Fail("prior", *prior, fmt::format("probabilities summing to 1, they sum to {}", sum));
+      reader.Fail("prior", *prior, fmt::format("probabilities summing to 1, they sum to {:.9g}", sum));
     }
     double lambda = -1.0;
     reader.Float("lambda", &lambda, 0.0, 1e9);

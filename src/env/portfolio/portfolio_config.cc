@@ -188,7 +188,7 @@ PortfolioConfig ReadPortfolioConfig(TableReader& reader, int num_agents) {
       total += w;
     }
     if (std::abs(total - 1.0) > 1e-9) {
-      reader.Fail("initial_weights", *node, fmt::format("weights summing to 1, got {}", total));
+      reader.Fail("initial_weights", *node, fmt::format("weights summing to 1, got {:.12g}", total));
     }
   }
 
