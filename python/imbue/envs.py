@@ -120,8 +120,11 @@ class ParallelEnv:
             raise ValueError(f"step: {unknown} are not live agents (live: {live})")
         self._actions[:] = 0
         for agent, action in actions.items():
-            a = int(action)
-            if a != action or not 0 <= a < self.spec["num_actions"]:
+            try:
+                a = int(action)
+            except (TypeError, ValueError):
+                a = None  # a string, None, an array of several values: named below, not by int()'s message
+            if a is None or a != action or not 0 <= a < self.spec["num_actions"]:
                 raise ValueError(f"step: {agent}'s action {action!r} is not an integer in 0..{self.spec['num_actions'] - 1}")
             self._actions[self._index[agent]] = a
         self._env.step(self._actions)

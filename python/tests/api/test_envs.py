@@ -95,6 +95,9 @@ def test_steps_only_live_agents_and_refuses_bad_actions(config_path):
         env.step({"agent_0": 1})
     with pytest.raises(ValueError, match="not an integer in 0..2"):
         env.step({"agent_0": 1, "agent_1": 3})
+    for unreadable in ("x", None, [1, 2]):  # named by the same message, not by int()'s own
+        with pytest.raises(ValueError, match=r"agent_1's action .* is not an integer in 0..2"):
+            env.step({"agent_0": 1, "agent_1": unreadable})
     with pytest.raises(ValueError, match="not live agents"):
         env.step({"agent_0": 1, "agent_1": 1, "agent_7": 0})
 
