@@ -148,35 +148,17 @@ def train(config=None, overrides=None, out=None, progress=True, overwrite=False,
     return Run(outcome["run_dir"], outcome=outcome, env=env)
 
 
-def _recorded_horizon(run_dir, env, max_steps):
-    """max_steps as given, or for a run on a Python environment that has no
-    max_steps (or max_cycles) attribute, the horizon the run was trained with
-    (its config.toml's env.max_steps): the run says what it needs. A horizon
-    other than the trained one is refused on the C++ side, by name."""
-    if max_steps is not None or env is None:
-        return max_steps
-    sample = _env_factory(env)()
-    if hasattr(sample, "max_steps") or hasattr(sample, "max_cycles"):
-        return None
-    try:
-        with open(os.path.join(run_dir, "config.toml"), "rb") as f:
-            table = tomllib.load(f).get("env", {})
-    except (OSError, tomllib.TOMLDecodeError):
-        return None  # the C++ side names the missing or unreadable file
-    recorded = table.get("max_steps") if table.get("kind") == "python" else None
-    return recorded if isinstance(recorded, int) else None
-
-
 def resume(run_dir, progress=True, env=None, max_steps=None):
     """Continues a stopped or interrupted run from its checkpoint (as
     `imbue train --resume`). A run directory on a Python environment needs
-    env= again (a Run that imbue.train returned holds it); its environment restarts with a fresh episode (a Python object's state is
-    not in the checkpoint), everything else continues exactly."""
+    env= again (a Run that imbue.train returned holds it), and runs on the
+    horizon its config.toml records; the environment restarts with a fresh
+    episode (a Python object's state is not in the checkpoint), everything
+    else continues exactly."""
     # A Run from imbue.train(env=...) carries its environment: resuming it needs no env= again.
     if env is None and isinstance(run_dir, Run):
         env = run_dir._env
     path = os.fspath(run_dir.dir if isinstance(run_dir, Run) else run_dir)
-    max_steps = _recorded_horizon(path, env, max_steps)
     outcome = _imbue.resume(path, _progress(progress), _env_factory(env), int(max_steps or 0))
     return Run(outcome["run_dir"], outcome=outcome, env=env)
 
@@ -282,8 +264,6 @@ def evaluate(run, episodes=1000, seed=12345, policy="argmax", trajectories=False
     if config_path and policy not in ("random", "scripted"):
         raise ValueError(f"{path}: a config file can only be evaluated with policy \"random\" or \"scripted\"; "
                          "pass a run directory")
-    if not config_path:
-        max_steps = _recorded_horizon(path, env, max_steps)
     text, records = _imbue.evaluate("" if config_path else path, config_path, int(episodes), int(seed), policy,
                                     bool(trajectories), _env_factory(env), int(max_steps or 0))
     result = json.loads(text)

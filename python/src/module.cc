@@ -203,10 +203,11 @@ std::vector<ConfigOverride> Overrides(const std::vector<std::string>& texts) {
   return out;
 }
 
-std::shared_ptr<const PythonEnvDefinition> DefinitionFor(const py::object& env_factory, int max_steps) {
+std::shared_ptr<const PythonEnvDefinition> DefinitionFor(const py::object& env_factory, int max_steps,
+                                                         Horizon horizon = Horizon::kRequired) {
   if (env_factory.is_none()) return nullptr;
   const py::object sample = env_factory();
-  return std::make_shared<PythonEnvDefinition>(InspectPythonEnv(sample, max_steps), env_factory);
+  return std::make_shared<PythonEnvDefinition>(InspectPythonEnv(sample, max_steps, horizon), env_factory);
 }
 
 // A run's trained policies.
@@ -311,7 +312,7 @@ py::tuple Evaluate(const std::string& run_dir, const std::string& config_path, i
     throw py::value_error(fmt::format("episodes: expected 1 to 100000000, got {}", episodes));
   }
   const PolicyMode policy = Policy(policy_name);
-  const std::shared_ptr<const PythonEnvDefinition> python_env = DefinitionFor(env_factory, max_steps);
+  const std::shared_ptr<const PythonEnvDefinition> python_env = DefinitionFor(env_factory, max_steps, Horizon::kFromRun);
   std::optional<AttachPythonEnv> attach;
   if (python_env) attach.emplace(python_env);
   std::optional<LoadedRun> run;
@@ -506,7 +507,8 @@ PYBIND11_MODULE(_imbue, m) {
   m.def(
       "resume",
       [](const std::string& run_dir, py::object progress, py::object env_factory, int max_steps) {
-        const std::shared_ptr<const PythonEnvDefinition> python_env = DefinitionFor(env_factory, max_steps);
+        const std::shared_ptr<const PythonEnvDefinition> python_env =
+            DefinitionFor(env_factory, max_steps, Horizon::kFromRun);
         // The config is read again inside the resume, on the training
         // thread: the scope holds across it.
         py::dict outcome = RunTraining(progress, [&](const TrainOptions& options) {

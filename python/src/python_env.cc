@@ -175,7 +175,7 @@ class PythonEnv final : public MultiAgentEnv {
 
 }  // namespace
 
-PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps) {
+PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps, Horizon horizon) {
   PythonEnvSpec out;
   out.name = py::str(py::type::of(env).attr("__name__"));
   if (!py::hasattr(env, "possible_agents")) {
@@ -225,6 +225,7 @@ PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps) {
       }
     }
   }
+  if (max_steps <= 0 && horizon == Horizon::kFromRun) return out;  // spec.max_steps 0: the run's config says
   if (max_steps <= 0 || max_steps > 100000000) {
     throw std::invalid_argument(fmt::format("{}: the episode horizon is {}; pass max_steps= (1 to 100000000) or give "
                                             "the environment a max_steps attribute",
@@ -244,6 +245,13 @@ PythonEnvDefinition::~PythonEnvDefinition() {
 }
 
 bool PythonEnvDefinition::attached() const { return !factory_->is_none(); }
+
+std::shared_ptr<const PythonEnvDefinition> PythonEnvDefinition::WithHorizon(int max_steps) const {
+  PythonEnvSpec spec = spec_;
+  spec.spec.max_steps = max_steps;
+  py::gil_scoped_acquire gil;
+  return std::make_shared<PythonEnvDefinition>(std::move(spec), *factory_);
+}
 
 std::string PythonEnvDefinition::ToToml() const {
   std::string out;
@@ -287,6 +295,11 @@ EnvKind PythonEnvKind() {
     if (attached_definition && reader.Find("agent_names") == nullptr) {
       // imbue.train's own table: the environment given says what it is.
       const PythonEnvSpec& live = attached_definition->python_spec();
+      if (live.spec.max_steps == 0) {
+        throw ConfigError(fmt::format("env: {} gives no episode horizon and this config records none; pass "
+                                      "max_steps= or give the environment a max_steps attribute",
+                                      live.name));
+      }
       if (static_cast<int>(live.agents.size()) != num_agents) {
         throw ConfigError(fmt::format("env: {} has {} agents ({}), the config {} [[agents]] tables", live.name,
                                       live.agents.size(), fmt::join(live.agents, ", "), num_agents));
@@ -316,8 +329,9 @@ EnvKind PythonEnvKind() {
                                       "as its config.toml says), not on the {} given",
                                       spec.name, spec.agents.size(), spec.spec.action_names.size(), live.name));
       }
-      // Another horizon would resume a different training (the learner
-      // bootstraps at it) and characterize other episodes than the run's.
+      // No horizon given: the run's. Another would resume a different training
+      // (the learner bootstraps at it) and characterize other episodes than the run's.
+      if (live.spec.max_steps == 0) return attached_definition->WithHorizon(spec.spec.max_steps);
       if (live.spec.max_steps != spec.spec.max_steps) {
         throw ConfigError(fmt::format("env.max_steps: the run was trained on {} with a horizon of {} steps, the "
                                       "environment given has {} (max_steps= or its max_steps attribute)",

@@ -36,11 +36,17 @@ struct PythonEnvSpec {
   EnvSpec spec;
 };
 
+// Whether an environment must say its episode horizon: training needs one;
+// a run read back has its own in config.toml, which fills it in where neither
+// max_steps= nor the environment gives one.
+enum class Horizon { kRequired, kFromRun };
+
 // Reads the spec from a live environment: its possible_agents, each agent's
 // action_space(agent).n and observation_space(agent).shape, and max_steps
-// (an argument, or the env's max_steps / max_cycles attribute). Throws
-// std::invalid_argument naming what does not fit.
-PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps);
+// (an argument, or the env's max_steps / max_cycles attribute; 0 where neither
+// gives one and horizon is kFromRun). Throws std::invalid_argument naming what
+// does not fit.
+PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps, Horizon horizon = Horizon::kRequired);
 
 class PythonEnvDefinition final : public EnvDefinition {
  public:
@@ -58,6 +64,8 @@ class PythonEnvDefinition final : public EnvDefinition {
 
   const PythonEnvSpec& python_spec() const { return spec_; }
   bool attached() const;
+  // This environment with the horizon of the run it is attached to.
+  std::shared_ptr<const PythonEnvDefinition> WithHorizon(int max_steps) const;
 
  private:
   PythonEnvSpec spec_;
