@@ -44,6 +44,8 @@ const char* OutcomeName(PointResult::Outcome outcome) {
     case PointResult::kSkipped: return "already done";
     case PointResult::kFailed: return "FAILED";
     case PointResult::kStopped: return "stopped (checkpointed)";
+    case PointResult::kBusy: return "running elsewhere";
+    case PointResult::kChanged: return "REFUSED";
   }
   return "?";
 }
@@ -51,7 +53,7 @@ const char* OutcomeName(PointResult::Outcome outcome) {
 // What the sweep did, counted as points end.
 struct Tally {
   std::mutex mutex;
-  int ran = 0, resumed = 0, skipped = 0, failed = 0, stopped = 0, total = 0;
+  int ran = 0, resumed = 0, skipped = 0, failed = 0, stopped = 0, busy = 0, total = 0;
   std::vector<std::string> failures;
 
   void Add(const SweepPoint& point, const PointResult& result, int rank, bool quiet) {
@@ -65,15 +67,18 @@ struct Tally {
       ++resumed;
     } else if (result.outcome == PointResult::kSkipped) {
       ++skipped;
+    } else if (result.outcome == PointResult::kBusy) {
+      ++busy;
     } else {
       ++failed;
       failures.push_back(fmt::format("{}: {}", point.name, result.error));
     }
-    const int finished = ran + resumed + skipped + failed + stopped;
-    if (!quiet || result.outcome == PointResult::kFailed) {
+    const int finished = ran + resumed + skipped + failed + stopped + busy;
+    const bool bad = result.outcome == PointResult::kFailed || result.outcome == PointResult::kChanged;
+    if (!quiet || bad) {
       std::fprintf(stderr, "[%d/%d] %s: %s%s%s\n", finished, total, point.name.c_str(),
                    OutcomeName(result.outcome),
-                   result.outcome == PointResult::kSkipped || was_stopped
+                   result.outcome == PointResult::kSkipped || result.outcome == PointResult::kBusy || was_stopped
                        ? ""
                        : fmt::format(" in {:.1f} s", result.seconds).c_str(),
                    rank >= 0 ? fmt::format(" (rank {})", rank).c_str() : "");
@@ -81,10 +86,15 @@ struct Tally {
   }
 
   int Finish(const std::string& out, double seconds) {
-    std::fprintf(stderr, "sweep %s: %d points: %d ran, %d resumed, %d already done, %d failed%s in %.1f s\n",
+    std::fprintf(stderr, "sweep %s: %d points: %d ran, %d resumed, %d already done, %d failed%s%s in %.1f s\n",
                  out.c_str(), total, ran, resumed, skipped, failed,
+                 busy ? fmt::format(", {} running elsewhere", busy).c_str() : "",
                  stopped ? fmt::format(", {} stopped", stopped).c_str() : "", seconds);
     for (const std::string& f : failures) std::fprintf(stderr, "  failed: %s\n", f.c_str());
+    if (busy > 0) {
+      std::fprintf(stderr, "another process is running %d point%s: start the sweep again once it ends to finish "
+                   "them, or report what is done now\n", busy, busy == 1 ? "" : "s");
+    }
     if (failed == 0 && stopped == 0) std::fprintf(stderr, "report: imbue report %s\n", out.c_str());
     return failed > 0 ? 1 : 0;
   }
@@ -94,32 +104,58 @@ const char* EventFor(PointState state) {
   return state == PointState::kInterrupted ? "resume" : state == PointState::kFailed ? "retry" : "start";
 }
 
+// An event the log cannot take is said once; the sweep goes on (the points'
+// own records are what a restart reads).
+void Log(const std::string& out, const SweepPoint& point, const std::string& event, int rank,
+         const std::string& detail = "") {
+  static std::mutex mutex;
+  static bool warned = false;
+  const std::lock_guard<std::mutex> lock(mutex);
+  const Status logged = AppendSweepEvent(out, point, event, rank, detail);
+  if (!logged.ok() && !warned) {
+    warned = true;
+    std::fprintf(stderr, "imbue: warning: the sweep's log: %s\n", logged.message().c_str());
+  }
+}
+
 void LogResult(const std::string& out, const SweepPoint& point, const PointResult& result, int rank) {
   if (result.outcome == PointResult::kSkipped) return;
-  if (result.outcome == PointResult::kFailed) {
-    AppendSweepEvent(out, point, "failed", rank, result.error);
+  if (result.outcome == PointResult::kFailed || result.outcome == PointResult::kChanged) {
+    Log(out, point, "failed", rank, result.error);
+  } else if (result.outcome == PointResult::kBusy) {
+    Log(out, point, "busy", rank, result.error);
   } else if (result.outcome == PointResult::kStopped) {
-    AppendSweepEvent(out, point, "stopped", rank);
+    Log(out, point, "stopped", rank);
   } else {
-    AppendSweepEvent(out, point, "done", rank, fmt::format("{:.3f} s", result.seconds));
+    Log(out, point, "done", rank, fmt::format("{:.3f} s", result.seconds));
+  }
+}
+
+// One point, whatever it throws: a point's failure never ends the sweep.
+PointResult RunPoint(const SweepSpec& spec, const SweepPoint& point, const std::string& out,
+                     const PointRunOptions& options) {
+  try {
+    return RunSweepPoint(spec, point, out, options);
+  } catch (const std::exception& error) {
+    return PointResult{PointResult::kFailed, error.what(), 0};
   }
 }
 
 // Points side by side on this machine: `jobs` threads take the next point
 // as they finish one.
-int RunLocally(const SweepSpec& spec, const std::vector<SweepPoint>& points, const SweepArgs& args,
-               const std::string& out, const std::function<bool()>& should_stop) {
+int RunLocally(const SweepSpec& spec, const SweepArgs& args, const std::string& out,
+               const PointRunOptions& options) {
   Tally tally;
-  tally.total = static_cast<int>(points.size());
-  std::atomic<size_t> next{0};
+  tally.total = static_cast<int>(spec.points);
+  std::atomic<int64_t> next{0};
   const auto start = std::chrono::steady_clock::now();
   auto worker = [&] {
-    for (size_t i = next++; i < points.size(); i = next++) {
-      if (should_stop()) return;
-      const SweepPoint& point = points[i];
+    for (int64_t i = next++; i < spec.points; i = next++) {
+      if (options.should_stop()) return;
+      const SweepPoint point = SweepPointAt(spec, i);
       const PointState state = ReadPointState(out, point);
-      if (state != PointState::kFinished) AppendSweepEvent(out, point, EventFor(state), 0);
-      const PointResult result = RunSweepPoint(spec, point, out, should_stop);
+      if (state != PointState::kFinished) Log(out, point, EventFor(state), 0);
+      const PointResult result = RunPoint(spec, point, out, options);
       LogResult(out, point, result, 0);
       tally.Add(point, result, -1, args.quiet);
     }
@@ -148,20 +184,21 @@ bool LaunchedByMpi() {
 // length, so a static split would leave ranks idle), logs every event, and
 // gathers every point's outcome. It polls rather than blocking in MPI_Recv,
 // whose busy wait would take a core from the workers.
-int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, const std::string& out, int size,
+int Coordinate(const SweepSpec& spec, const SweepArgs& args, const std::string& out, int size,
                const std::function<bool()>& should_stop) {
   Tally tally;
-  tally.total = static_cast<int>(points.size());
+  tally.total = static_cast<int>(spec.points);
   const auto start = std::chrono::steady_clock::now();
   size_t next = 0;
   int working = size - 1;
   // Finished points are counted at once and never handed out.
-  std::vector<size_t> queue;
-  for (size_t i = 0; i < points.size(); ++i) {
-    if (ReadPointState(out, points[i]) == PointState::kFinished) {
-      tally.Add(points[i], PointResult{PointResult::kSkipped, "", 0}, -1, args.quiet);
+  std::vector<int> queue;
+  for (int64_t i = 0; i < spec.points; ++i) {
+    const SweepPoint point = SweepPointAt(spec, i);
+    if (ReadPointState(out, point) == PointState::kFinished) {
+      tally.Add(point, PointResult{PointResult::kSkipped, "", 0}, -1, args.quiet);
     } else {
-      queue.push_back(i);
+      queue.push_back(static_cast<int>(i));
     }
   }
   while (working > 0) {
@@ -175,12 +212,15 @@ int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, con
     long long message[3];
     MPI_Recv(message, 3, MPI_LONG_LONG, status.MPI_SOURCE, kTagReady, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
     const int rank = status.MPI_SOURCE;
-    if (message[0] >= 0) {
-      const SweepPoint& point = points[static_cast<size_t>(message[0])];
+    if (message[0] >= 0 && message[0] < spec.points) {
+      const SweepPoint point = SweepPointAt(spec, message[0]);
       PointResult result;
       result.outcome = static_cast<PointResult::Outcome>(message[1]);
       result.seconds = static_cast<double>(message[2]) / 1000.0;
-      if (result.outcome == PointResult::kFailed) {
+      if (result.outcome == PointResult::kBusy || result.outcome == PointResult::kChanged) {
+        result.error = result.outcome == PointResult::kBusy ? "another process is running it"
+                                                            : "it holds a run of other settings (see its rank's output)";
+      } else if (result.outcome == PointResult::kFailed) {
         // The worker wrote the error into the point's record.
         const StatusOr<std::string> record = ReadFile((fs::path(out) / point.name / "point.json").string());
         const nlohmann::json parsed =
@@ -191,9 +231,9 @@ int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, con
       tally.Add(point, result, rank, args.quiet);
     }
     if (next < queue.size() && !should_stop()) {
-      const SweepPoint& point = points[queue[next]];
-      AppendSweepEvent(out, point, EventFor(ReadPointState(out, point)), rank);
-      int index = static_cast<int>(queue[next++]);
+      const SweepPoint point = SweepPointAt(spec, queue[next]);
+      Log(out, point, EventFor(ReadPointState(out, point)), rank);
+      int index = queue[next++];
       MPI_Send(&index, 1, MPI_INT, rank, kTagWork, MPI_COMM_WORLD);
     } else {
       int none = -1;
@@ -204,8 +244,7 @@ int Coordinate(const std::vector<SweepPoint>& points, const SweepArgs& args, con
   return tally.Finish(out, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
 }
 
-void Work(const SweepSpec& spec, const std::vector<SweepPoint>& points, const std::string& out,
-          const std::function<bool()>& should_stop) {
+void Work(const SweepSpec& spec, const std::string& out, const PointRunOptions& options) {
   long long message[3] = {-1, 0, 0};
   while (true) {
     MPI_Send(message, 3, MPI_LONG_LONG, 0, kTagReady, MPI_COMM_WORLD);
@@ -213,7 +252,9 @@ void Work(const SweepSpec& spec, const std::vector<SweepPoint>& points, const st
     MPI_Status status;
     MPI_Recv(&index, 1, MPI_INT, 0, MPI_ANY_TAG, MPI_COMM_WORLD, &status);
     if (status.MPI_TAG == kTagStop) return;
-    const PointResult result = RunSweepPoint(spec, points[static_cast<size_t>(index)], out, should_stop);
+    const SweepPoint point = SweepPointAt(spec, index);
+    const PointResult result = RunPoint(spec, point, out, options);
+    if (result.outcome == PointResult::kChanged) std::fprintf(stderr, "imbue: %s\n", result.error.c_str());
     message[0] = index;
     message[1] = static_cast<long long>(result.outcome);
     message[2] = static_cast<long long>(std::llround(result.seconds * 1000.0));
@@ -232,26 +273,35 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
     sets.push_back(*parsed);
   }
   if (args.jobs < 1) return Fail(fmt::format("--jobs: expected at least 1, got {}", args.jobs));
-  const StatusOr<SweepSpec> spec = LoadSweep(args.sweep_path, sets);
-  if (!spec.ok()) return Fail(spec.message());
-  const std::vector<SweepPoint> points = ExpandSweep(*spec);
+  // --list needs no point's config: it reads the sweep file and the points' files only.
+  StatusOr<SweepSpec> loaded = LoadSweep(args.sweep_path, sets, /*check_points=*/!args.list);
+  if (!loaded.ok()) return Fail(loaded.message());
+  const SweepSpec& spec = *loaded;
   const std::string out =
       args.out.empty() ? (fs::path("runs") / "sweeps" / fs::path(args.sweep_path).stem()).string() : args.out;
 
   if (args.list) {
-    for (const SweepPoint& point : points) {
+    std::string text;
+    for (int64_t i = 0; i < spec.points; ++i) {
+      const SweepPoint point = SweepPointAt(spec, i);
       const PointState state = ReadPointState(out, point);
-      const char* what = state == PointState::kFinished      ? "done"
-                         : state == PointState::kInterrupted ? "interrupted"
-                         : state == PointState::kFailed      ? "failed"
-                                                             : "new";
-      std::printf("%d\t%s\t%s\n", point.index, what, point.name.c_str());
+      const char* what = state != PointState::kFinished && PointIsRunning(out, point) ? "running"
+                         : state == PointState::kFinished                             ? "done"
+                         : state == PointState::kInterrupted                          ? "interrupted"
+                         : state == PointState::kFailed                               ? "failed"
+                                                                                      : "new";
+      text += fmt::format("{}\t{}\t{}\n", point.index, what, point.name);
+      if (text.size() > (1 << 16)) {
+        std::fputs(text.c_str(), stdout);
+        text.clear();
+      }
     }
+    std::fputs(text.c_str(), stdout);
     return 0;
   }
 
   // The thread budget: jobs x the threads one run keeps busy.
-  const int threads_per_run = spec->threads_per_run;
+  const int threads_per_run = spec.threads_per_run;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 
   bool under_mpi = false;
@@ -282,8 +332,29 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
         "threads on {} cores: lower --jobs, set the runs' threads with --set, or pass --oversubscribe",
         args.jobs, threads_per_run, args.jobs * threads_per_run, cores)));
   }
+  PointRunOptions options;
+  options.should_stop = should_stop;
+  options.rerun_changed = args.rerun_changed;
   if (rank == 0) {
-    const Status manifest = WriteSweepManifest(*spec, points, out);
+    // Before sweep.json claims this sweep's settings: every point already in
+    // the directory must hold a run of them (or be run again, --rerun-changed).
+    int changed = 0;
+    std::string first_change;
+    if (!args.rerun_changed) {
+      for (int64_t i = 0; i < spec.points; ++i) {
+        const SweepPoint point = SweepPointAt(spec, i);
+        if (args.index >= 0 && i != args.index) continue;
+        if (ReadPointState(out, point) == PointState::kNew) continue;
+        const StatusOr<PointIdentity> identity = ResolvePointIdentity(spec, point);
+        const Status same = identity.ok() ? CheckPointIdentity(out, point, *identity) : identity.status();
+        if (!same.ok() && changed++ == 0) first_change = same.message();
+      }
+    }
+    if (changed > 0) {
+      return finish(Fail(fmt::format("{}: {}{}; nothing was run", out, first_change,
+                                     changed > 1 ? fmt::format(" ({} more such points)", changed - 1) : "")));
+    }
+    const Status manifest = WriteSweepManifest(spec, out);
     if (!manifest.ok()) return finish(Fail(manifest.message()));
   }
 #ifdef IMBUE_WITH_MPI
@@ -292,31 +363,32 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
 
   if (args.index >= 0) {
     // One point: a Slurm array task's ($SLURM_ARRAY_TASK_ID).
-    if (args.index >= static_cast<int>(points.size())) {
-      return finish(Fail(fmt::format("--index {}: the sweep has points 0 to {}", args.index, points.size() - 1)));
+    if (args.index >= spec.points) {
+      return finish(Fail(fmt::format("--index {}: the sweep has points 0 to {}", args.index, spec.points - 1)));
     }
-    const SweepPoint& point = points[static_cast<size_t>(args.index)];
+    const SweepPoint point = SweepPointAt(spec, args.index);
     const PointState state = ReadPointState(out, point);
-    if (state != PointState::kFinished) AppendSweepEvent(out, point, EventFor(state), args.index);
-    const PointResult result = RunSweepPoint(*spec, point, out, should_stop);
+    if (state != PointState::kFinished) Log(out, point, EventFor(state), args.index);
+    const PointResult result = RunPoint(spec, point, out, options);
     LogResult(out, point, result, args.index);
     std::fprintf(stderr, "%s: %s%s\n", point.name.c_str(), OutcomeName(result.outcome),
                  result.error.empty() ? "" : (": " + result.error).c_str());
+    if (result.outcome == PointResult::kChanged) return finish(Fail(result.error));
     return finish(result.outcome == PointResult::kFailed ? 1 : 0);
   }
 #ifdef IMBUE_WITH_MPI
   if (under_mpi && size > 1) {
     int code = 0;
     if (rank == 0) {
-      code = Coordinate(points, args, out, size, should_stop);
+      code = Coordinate(spec, args, out, size, should_stop);
     } else {
-      Work(*spec, points, out, should_stop);
+      Work(spec, out, options);
     }
     MPI_Bcast(&code, 1, MPI_INT, 0, MPI_COMM_WORLD);
     return finish(code);
   }
 #endif
-  return finish(RunLocally(*spec, points, args, out, should_stop));
+  return finish(RunLocally(spec, args, out, options));
 }
 
 int RunReportCommand(const ReportArgs& args, const std::string& plot_script) {

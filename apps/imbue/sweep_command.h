@@ -16,10 +16,15 @@ struct SweepArgs {
   bool list = false;
   int index = -1;  // --index: run this point only (a Slurm array task's).
   bool quiet = false;
+  // --rerun-changed: a point holding a run of other settings than the sweep's
+  // is trained again from its start instead of refusing the sweep.
+  bool rerun_changed = false;
 };
 
-// Exit codes: 0 every point finished, 1 some failed (each recorded, the
-// rest ran), 2 bad input, 128 + signal when stopped.
+// Exit codes: 0 no point failed (every point finished, or another process is
+// running it), 1 some failed (each recorded, the rest ran), 2 bad input
+// (the sweep file, or a point holding a run of other settings), 128 + signal
+// when stopped.
 int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_stop);
 
 struct ReportArgs {
