@@ -16,6 +16,39 @@ int SpreadObservationSize(int num_agents) {
   return 2 + 2 + 2 * num_agents + 2 * (num_agents - 1) + spread::kCommDim * (num_agents - 1);
 }
 
+void SpreadObservationBounds(const SpreadConfig& config, int steps, std::vector<double>* lo, std::vector<double>* hi) {
+  const int n = config.num_agents;
+  // Per axis: the action's push plus each other agent's contact force, whose
+  // penetration is largest (about 2 * kAgentSize) at distance 0.
+  const double penetration = SpreadPenetration(0.0, 2 * spread::kAgentSize, spread::kContactMargin);
+  const double force = spread::kSensitivity + (n - 1) * spread::kContactForce * penetration;
+  // Bounds on |v| and |p| per axis at step t, for t = 0 .. steps - 1.
+  double v = 0, p = 1, speed = 0, reach = 1;
+  for (int t = 1; t < steps; ++t) {
+    const double v_next = v * (1 - spread::kDamping) + (force / spread::kMass) * spread::kDt;
+    p += (config.version == 2 ? v_next : v) * spread::kDt;
+    v = v_next;
+    speed = std::max(speed, v);
+    reach = std::max(reach, p);
+  }
+  // A relative margin for the double arithmetic of the state and the differences.
+  speed *= 1 + 1e-9;
+  reach *= 1 + 1e-9;
+  lo->assign(SpreadObservationSize(n), 0.0);
+  hi->assign(SpreadObservationSize(n), 0.0);
+  const auto set = [&](int first, int count, double bound) {
+    for (int d = first; d < first + count; ++d) {
+      (*lo)[d] = -bound;
+      (*hi)[d] = bound;
+    }
+  };
+  set(0, 2, speed);                       // Own velocity.
+  set(2, 2, reach);                       // Own position.
+  set(4, 2 * n, 1 + reach);               // Landmarks (in [-1, 1]^2) relative to the agent.
+  set(4 + 2 * n, 2 * (n - 1), 2 * reach);  // Other agents relative to it.
+  // The others' communication: always 0.
+}
+
 EnvSpec SpreadSpec(const SpreadConfig& config) {
   EnvSpec spec;
   spec.num_agents = config.num_agents;

@@ -70,6 +70,15 @@ struct SpreadConfig {
 // the other agents' communication (2(N-1)): 6N floats, 18 for N = 3.
 int SpreadObservationSize(int num_agents);
 
+// Bounds on every entry of any agent's observation at steps 0 .. steps - 1 of
+// an episode (steps 1: the reset's observations), from the rules alone: starts
+// in [-1, 1]^2 at rest, and per axis a force of at most kSensitivity plus, per
+// other agent, kContactForce times the largest penetration (at distance 0,
+// about 2 kAgentSize), damped and integrated as `config.version` does. The
+// plane has no walls, so these grow with steps; they hold for every policy,
+// and most of what they hold no episode reaches. lo, hi: SpreadObservationSize.
+void SpreadObservationBounds(const SpreadConfig& config, int steps, std::vector<double>* lo, std::vector<double>* hi);
+
 // N agents, SpreadObservationSize each, the five named actions, max_cycles,
 // no success.
 EnvSpec SpreadSpec(const SpreadConfig& config);
