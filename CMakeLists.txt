@@ -75,6 +75,8 @@ add_library(imbue
   src/io/files.cc
   src/train/checkpoint.cc
   src/analysis/characterization.cc
+  src/analysis/certify.cc
+  src/analysis/bounds.cc
 )
 add_library(imbue::imbue ALIAS imbue)
 # The spread environment follows PettingZoo's float64 arithmetic operation by
