@@ -31,6 +31,7 @@ add_executable(imbue_tests
   memory_test.cc
   vector_env_test.cc
   files_test.cc
+  certify_test.cc
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(imbue_tests PRIVATE imbue GTest::gtest_main nlohmann_json::nlohmann_json)

@@ -8,6 +8,7 @@
 //                      [--no-save]
 //   imbue oracle CONFIG.toml [--set key=value]...
 //   imbue plot RUN_DIR [--out DIR]
+//   imbue certify RUN_DIR [--delta D] [--budget-seconds S] [--box episode|start|FILE|LO:HI,...] [--json-out FILE]
 //   imbue bench CONFIG.toml... [--iterations N] [--set key=value]... [--time-to-characterized [--seeds N]]
 //   imbue sweep SWEEP.toml [--out DIR] [--jobs N] [--set key=value]... [--index I] [--list]
 //   imbue report SWEEP_DIR [--out DIR]
@@ -45,6 +46,7 @@
 #include "imbue/train/bench.h"
 #include "imbue/train/memory.h"
 #include "imbue/train/run.h"
+#include "certify_command.h"
 #include "progress.h"
 #include "sweep_command.h"
 
@@ -595,6 +597,9 @@ int main(int argc, char** argv) {
                    "Seeds per config for --time-to-characterized (the config's seed, +1, ...)")
       ->needs(time_to_characterized);
 
+  imbue::cli::CertifyArgs certify_args;
+  CLI::App* certify = imbue::cli::AddCertifyCommand(app, &certify_args);
+
   imbue::cli::SweepArgs sweep_args;
   CLI::App* sweep = app.add_subcommand(
       "sweep", "Train and evaluate a base config at every point of a grid of config values (a sweep file:\n"
@@ -642,6 +647,7 @@ int main(int argc, char** argv) {
     if (plot->parsed()) return RunPlot(plot_args, argv[0]);
     if (bench->parsed()) return RunBench(bench_args);
     if (inspect->parsed()) return RunInspect(inspect_args);
+    if (certify->parsed()) return imbue::cli::RunCertifyCommand(certify_args);
     if (sweep->parsed()) {
       InstallStopHandlers();
       const int code = imbue::cli::RunSweepCommand(sweep_args, [] { return g_stop_signal != 0; });
