@@ -144,7 +144,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   EXPECT_EQ(bytes.substr(0, 8), "IMBUECKP");
   uint32_t version = 0;
   std::memcpy(&version, bytes.data() + 8, sizeof(version));
-  EXPECT_EQ(version, 5u);
+  EXPECT_EQ(version, 6u);
   EXPECT_EQ(version, kCheckpointVersion);
   uint64_t stored_hash = 0;
   std::memcpy(&stored_hash, bytes.data() + bytes.size() - 8, sizeof(stored_hash));
@@ -153,7 +153,7 @@ TEST(Checkpoint, RoundTripOfARealDualAgentStateIsByteIdenticalAndEveryFieldEqual
   Checkpoint parsed;
   const Status parse = ParseCheckpoint(bytes, &parsed);
   ASSERT_TRUE(parse.ok()) << parse.message();
-  EXPECT_EQ(parsed.format_version, 5u);
+  EXPECT_EQ(parsed.format_version, 6u);
   EXPECT_EQ(parsed.trainer.env_kind, "grid");
   EXPECT_EQ(SerializeCheckpoint(parsed), bytes);
   EXPECT_EQ(parsed.config_toml, original.config_toml);
@@ -325,11 +325,11 @@ TEST(Checkpoint, EverySingleBitFlipIsRejected) {
   }
   EXPECT_EQ(cases, static_cast<int>(8 * bytes.size()));
   EXPECT_EQ(kinds["magic"], 64);
-  // One flip turns version 5 into another this build reads (bit 0: 4),
-  // which the checksum rejects, as it does any readable version written over
-  // it without resealing; the other 31 name the version.
-  EXPECT_EQ(kinds["version"], 31);
-  for (const char older : {2, 3, 4}) {
+  // Two flips turn version 6 into others this build reads (bit 1: 4, bit 2:
+  // 2), which the checksum rejects, as it does any readable version written
+  // over it without resealing; the other 30 name the version.
+  EXPECT_EQ(kinds["version"], 30);
+  for (const char older : {2, 3, 4, 5}) {
     flipped[8] = older;
     const std::string to_older = ParseError(flipped);
     EXPECT_NE(to_older.find("checksum"), std::string::npos) << to_older;
@@ -375,11 +375,11 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   EXPECT_NE(error.find("only the networks"), std::string::npos) << error;  // Model-only: cannot be resumed.
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
-  std::string v6 = TinyBytes();
-  Poke<uint32_t>(v6, 8, 6);
-  error = ParseError(Reseal(v6));
-  EXPECT_NE(error.find("version 6"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 5"), std::string::npos) << error;
+  std::string v7 = TinyBytes();
+  Poke<uint32_t>(v7, 8, 7);
+  error = ParseError(Reseal(v7));
+  EXPECT_NE(error.find("version 7"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 6"), std::string::npos) << error;
   EXPECT_EQ(error.find("only the networks"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 
@@ -387,7 +387,7 @@ TEST(Checkpoint, OtherFormatVersionsAreRejectedNamingThem) {
   Poke<uint32_t>(v0, 8, 0);
   error = ParseError(Reseal(v0));
   EXPECT_NE(error.find("version 0"), std::string::npos) << error;
-  EXPECT_NE(error.find("reads versions 2 to 5"), std::string::npos) << error;
+  EXPECT_NE(error.find("reads versions 2 to 6"), std::string::npos) << error;
   EXPECT_EQ(ByteNamed(error), 8u) << error;
 }
 
@@ -490,7 +490,10 @@ TEST(Checkpoint, CorruptPayloadFieldsAreRejectedNamingTheSectionAndByte) {
        /*restore=*/true},
       {"environment spare-normal flag", grid_state + 40, 1,
        [&](std::string& b) { Poke<uint8_t>(b, grid_state + 40, 2); }, "spare-normal flag of 2", /*restore=*/true},
-      {"running returns count", payload(6) + 24, 8, [&](std::string& b) { Poke<uint64_t>(b, payload(6) + 24, 3); },
+      {"running returns count", payload(6) + 24, 8,
+       [&](std::string& b) { Poke<uint64_t>(b, payload(6) + 24, uint64_t{1} << 40); }, "section LOOP"},
+      {"lambdas count", sections[6].offset + 12 + sections[6].length - 16, 8,
+       [&](std::string& b) { Poke<uint64_t>(b, sections[6].offset + 12 + sections[6].length - 16, 5); },
        "section LOOP"},
       {"metrics text length", payload(7), 8,
        [&](std::string& b) { Poke<uint64_t>(b, payload(7), sections[7].length - 8 + 1); }, "section RLOG"},

@@ -749,8 +749,9 @@ TEST(Config, EveryKeyRejectsAWrongTypeAndOutOfRangeValuesNamingIt) {
   }
   // Every key of a two-agent config (env.kind the 42nd, train.stop_when the 43rd; its settings are printed
   // only with the rule on, and tests/stop_test.cc checks them; train.bf16_products the 44th, printed since
-  // the preset's matmul = "fastest" may use bf16); update when one is added.
-  EXPECT_EQ(keys, 44);
+  // the preset's matmul = "fastest" may use bf16; the [contract] table's three the 45th to 47th);
+  // update when one is added.
+  EXPECT_EQ(keys, 47);
   std::cout << keys << " keys, " << rejections << " bad values rejected\n";
 }
 

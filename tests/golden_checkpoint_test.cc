@@ -4,9 +4,9 @@
 //   in beside this test: a layout change without a version bump fails here.
 //   (Regenerate with IMBUE_UPDATE_GOLDEN=1 only together with a new
 //   kCheckpointVersion and a reader for the old one.)
-// - The format-4 golden file still loads, as a run that does not say which
-//   kernel computed; the format-3 one as a run the stopping rule never
-//   checked.
+// - The format-5 golden file still loads, as a run whose lambdas were all
+//   the config's; the format-4 one as a run that does not say which kernel
+//   computed; the format-3 one as a run the stopping rule never checked.
 // - Format-2 run directories (written by an earlier binary, checked in
 //   under tests/data/format2) load, map byte for byte into today's format,
 //   and resume to the end.
@@ -39,6 +39,8 @@ constexpr size_t kFormat4RecordBytes = 3 * 8 + 8 + 8;
 // What format 5 appends to RLOG for a log read from an older format: an
 // empty kernel name (its u64 length).
 constexpr size_t kFormat5RecordBytes = 8;
+// What format 6 appends to LOOP: the agents' lambdas (a u64 count and an f64 each).
+size_t Format6LambdaBytes(size_t agents) { return 8 + 8 * agents; }
 
 // Every field set to a value that is not its default, so that each one shows in the bytes.
 Checkpoint SyntheticCheckpoint() {
@@ -71,6 +73,7 @@ Checkpoint SyntheticCheckpoint() {
   t.env_steps = 70;
   t.episodes = 3;
   t.episode_returns = {-1.25, 2.5};
+  t.lambdas = {0.75, 3.5};
   c.log.metrics_csv = "iteration\n1\n";
   c.log.train_returns = {-3.0, -2.0};
   c.log.last_test_return = -1.0;
@@ -88,11 +91,11 @@ Checkpoint SyntheticCheckpoint() {
 }
 
 TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
-  const std::string golden_path = kData + "/golden/format5-synthetic.bin";
+  const std::string golden_path = kData + "/golden/format6-synthetic.bin";
   const std::string bytes = SerializeCheckpoint(SyntheticCheckpoint());
   if (std::getenv("IMBUE_UPDATE_GOLDEN") != nullptr) WriteAll(golden_path, bytes);
-  ASSERT_EQ(kCheckpointVersion, 5u) << "a new format version: check in a golden file for it, and keep a test "
-                                       "that version 5 files still load";
+  ASSERT_EQ(kCheckpointVersion, 6u) << "a new format version: check in a golden file for it, and keep a test "
+                                       "that version 6 files still load";
   const std::string golden = ReadAll(golden_path);
   ASSERT_EQ(bytes.size(), golden.size()) << "the checkpoint layout changed without a version bump";
   EXPECT_TRUE(bytes == golden) << "the checkpoint layout changed without a version bump";
@@ -100,7 +103,9 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   Checkpoint parsed;
   ASSERT_TRUE(ParseCheckpoint(golden, &parsed).ok());
   const Checkpoint synthetic = SyntheticCheckpoint();
-  EXPECT_EQ(parsed.format_version, 5u);
+  EXPECT_EQ(parsed.format_version, 6u);
+  // Format 6's addition: the agents' lambdas, at the end of LOOP.
+  EXPECT_EQ(parsed.trainer.lambdas, synthetic.trainer.lambdas);
   // Format 5's addition: the products' kernel, at the end of RLOG.
   EXPECT_EQ(parsed.log.matmul_kernel, "bf16");
   // Format 4's: the stopping rule's record.
@@ -123,6 +128,28 @@ TEST(GoldenCheckpoint, TheLayoutIsPinnedToItsVersion) {
   EXPECT_EQ(golden.substr(parsed.trainer.environments_offset, 4), synthetic.trainer.environments);
 }
 
+// The format-5 file this test pinned before format 6 (the same synthetic
+// checkpoint, without the lambdas) still reads, as a run whose lambdas are
+// the config's.
+TEST(GoldenCheckpoint, Format5StillLoadsWithoutLambdas) {
+  const std::string golden = ReadAll(kData + "/golden/format5-synthetic.bin");
+  Checkpoint parsed;
+  parsed.trainer.lambdas = {9.0};  // Reset by the reader, not left over.
+  const Status status = ParseCheckpoint(golden, &parsed);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Checkpoint synthetic = SyntheticCheckpoint();
+  EXPECT_EQ(parsed.format_version, 5u);
+  EXPECT_TRUE(parsed.trainer.lambdas.empty());
+  EXPECT_EQ(parsed.log.matmul_kernel, "bf16");
+  EXPECT_EQ(parsed.trainer.episode_returns, synthetic.trainer.episode_returns);
+  // Written again, it is today's format with no lambdas: the format-5 LOOP, then an empty vector.
+  Checkpoint rewritten;
+  ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(parsed), &rewritten).ok());
+  EXPECT_EQ(rewritten.format_version, kCheckpointVersion);
+  EXPECT_EQ(rewritten.sections[6].tag, "LOOP");
+  EXPECT_EQ(rewritten.sections[6].length, parsed.sections[6].length + Format6LambdaBytes(0));
+}
+
 // The format-4 file this test pinned before format 5 (the same synthetic
 // checkpoint, without the kernel) still reads, as a run that does not say
 // which kernel its sessions computed on.
@@ -138,10 +165,10 @@ TEST(GoldenCheckpoint, Format4StillLoadsWithoutAKernel) {
   EXPECT_EQ(parsed.log.stopped_at, 7);
   EXPECT_EQ(parsed.log.last_check, synthetic.log.last_check);
   EXPECT_EQ(parsed.trainer.networks[0].parameters, synthetic.trainer.networks[0].parameters);
-  // Written again, it is format 5 with an empty kernel: the format-4 bytes, then its length.
+  // Written again, it is today's format with an empty kernel: the format-4 bytes, then its length.
   Checkpoint rewritten;
   ASSERT_TRUE(ParseCheckpoint(SerializeCheckpoint(parsed), &rewritten).ok());
-  EXPECT_EQ(rewritten.format_version, 5u);
+  EXPECT_EQ(rewritten.format_version, kCheckpointVersion);
   EXPECT_EQ(rewritten.sections[7].length, parsed.sections[7].length + kFormat5RecordBytes);
 }
 
@@ -211,6 +238,12 @@ TEST_P(Format2Run, LoadsAndMapsByteForByteIntoTodaysFormat) {
       EXPECT_EQ(b.length, a.length + kFormat4RecordBytes + kFormat5RecordBytes);
       EXPECT_TRUE(testing::SameLog(reparsed.log, old_format.log));
       EXPECT_EQ(reparsed.log.checks, 0);
+    } else if (a.tag == "LOOP") {
+      // Format 6 appends the agents' lambdas, the config's for these runs.
+      EXPECT_EQ(b.length, a.length + Format6LambdaBytes(config->agents.size()));
+      EXPECT_EQ(reparsed.trainer.episode_returns, old_format.trainer.episode_returns);
+      ASSERT_EQ(reparsed.trainer.lambdas.size(), config->agents.size());
+      for (size_t i = 0; i < config->agents.size(); ++i) EXPECT_EQ(reparsed.trainer.lambdas[i], config->agents[i].lambda);
     } else {
       EXPECT_EQ(a.length, b.length) << a.tag;
       EXPECT_EQ(a.digest, b.digest) << a.tag;
@@ -236,9 +269,12 @@ TEST_P(Format2Run, ResumesToTheEndAsThePreviousBinaryDid) {
   EXPECT_TRUE(fs::exists(dir + "/summary.json"));
 #if defined(IMBUE_REFERENCE_BUILD) && defined(__AVX512F__)
   // Digests of the previous binary's resumed run: NETS, OPTM, RPLY, RNGS, LOOP.
+  // LOOP's is format 6's: the format-5 binary's bytes (f9235c629eb5740a,
+  // 66a2bda7ee49bfeb) and the config's lambdas after them; the other four
+  // are the format-5 binary's own, unchanged.
   const std::map<std::string, std::vector<std::string>> previous = {
-      {"single", {"f6fd53e0760ca2e1", "da2ea64c242094c5", "acbb540e058f64d2", "c5d389173a4b3c4d", "f9235c629eb5740a"}},
-      {"dual", {"074b99d69743af3c", "6cbbadd206dce4a2", "983f5c7376749f45", "b4bc53d28d974477", "66a2bda7ee49bfeb"}}};
+      {"single", {"f6fd53e0760ca2e1", "da2ea64c242094c5", "acbb540e058f64d2", "c5d389173a4b3c4d", "a09c86fab208a777"}},
+      {"dual", {"074b99d69743af3c", "6cbbadd206dce4a2", "983f5c7376749f45", "b4bc53d28d974477", "0776159279d97dea"}}};
   const std::vector<std::string>& expected = previous.at(GetParam());
   const std::vector<size_t> compared = {1, 2, 3, 4, 6};
   for (size_t k = 0; k < compared.size(); ++k) {

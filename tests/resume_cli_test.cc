@@ -446,7 +446,7 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   json report;
   ASSERT_NO_THROW(report = json::parse(r.out)) << r.out;
   EXPECT_EQ(report["file"], path);
-  EXPECT_EQ(report["format_version"], 5);
+  EXPECT_EQ(report["format_version"], kCheckpointVersion);
   EXPECT_EQ(report["matmul_kernel"], checkpoint.log.matmul_kernel);
   EXPECT_FALSE(checkpoint.log.matmul_kernel.empty());
   EXPECT_EQ(report["env"], "grid");
@@ -479,7 +479,7 @@ TEST_F(ResumeCli, InspectJsonListsTheEightSectionsInOrderWithTheirDigests) {
   const CliResult table = RunCli({"inspect", path}, dir);
   ASSERT_EQ(table.exit_code, 0) << table.err;
   for (const char* tag : tags) EXPECT_NE(table.out.find(tag), std::string::npos) << tag;
-  EXPECT_NE(table.out.find("format version 5"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find(fmt::format("format version {}", kCheckpointVersion)), std::string::npos) << table.out;
   EXPECT_NE(table.out.find("products on "), std::string::npos) << table.out;
   EXPECT_NE(table.out.find("environment \"grid\""), std::string::npos) << table.out;
 }

@@ -64,6 +64,11 @@ std::vector<ResumeCase> ResumeCases() {
       {"SingleReplayWraps", "paper-single.toml", {{"replay.capacity", "40"}}},
       {"SingleBatchThreads", "paper-single.toml", {{"train.batch_threads", "2"}}},
       {"DualTwoAgentThreads", "paper-dual.toml", {{"train.agent_threads", "2"}}},
+      // The dual steps every other iteration: a resume continues from the lambda they reached.
+      {"SingleAutoLambda", "paper-single.toml", {{"algo.lambda", "\"auto\""}, {"algo.lambda_interval", "2"}}},
+      {"DualAutoLambdaOneAgent",
+       "paper-dual.toml",
+       {{"agents[1].lambda", "\"auto\""}, {"algo.lambda_interval", "3"}, {"train.agent_threads", "2"}}},
       {"DualGumbelExecutedReplayWraps",
        "paper-dual.toml",
        {{"train.agent_threads", "2"}, {"explore.kind", "gumbel"}, {"explore.stored", "executed"},
@@ -91,6 +96,15 @@ TEST_P(ResumeInProcess, ContinuesBitForBitFromEverySplit) {
   EXPECT_GT(final_state.episodes, 0);
   EXPECT_GT(final_state.optimizers[0].step, 0);
   EXPECT_TRUE(expected[3].test_return.has_value());
+  for (size_t i = 0; i < config.agents.size(); ++i) {
+    // An automatic lambda moved; a fixed one is the config's.
+    ASSERT_EQ(final_state.lambdas.size(), config.agents.size());
+    if (config.agents[i].auto_lambda) {
+      EXPECT_NE(final_state.lambdas[i], config.algo.dual.initial) << "agent " << i;
+    } else {
+      EXPECT_EQ(final_state.lambdas[i], config.agents[i].lambda) << "agent " << i;
+    }
+  }
   const int64_t steps = static_cast<int64_t>(total) * config.train.steps_per_iteration;
   if (config.replay_capacity < steps) {
     EXPECT_EQ(final_state.replay.size, config.replay_capacity);

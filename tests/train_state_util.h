@@ -150,6 +150,7 @@ inline ::testing::AssertionResult SameState(const TrainerState& a, const Trainer
   if (!SameBits(a.episode_returns, b.episode_returns)) {
     return ::testing::AssertionFailure() << "running episode returns differ";
   }
+  if (!SameBits(a.lambdas, b.lambdas)) return ::testing::AssertionFailure() << "the agents' lambdas differ";
   return ::testing::AssertionSuccess();
 }
 

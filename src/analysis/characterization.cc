@@ -208,7 +208,12 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
         if (terminated_before[i]) continue;
         AgentCharacterization& stats = result.agents[i];
         episode_returns[i] += env.rewards()[i];
-        for (int j = 0; j < m; ++j) policy_sums[i][j] += distributions(j, i);
+        double forbidden_mass = 0;
+        for (int j = 0; j < m; ++j) {
+          policy_sums[i][j] += distributions(j, i);
+          if (stats.prior[j] == 0.0) forbidden_mass += distributions(j, i);
+        }
+        stats.max_forbidden_probability = std::max(stats.max_forbidden_probability, forbidden_mass);
         ++visited[i];
         if (!weights) {
           taken[i].push_back(actions[i]);
@@ -295,6 +300,12 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
 }
 
 }  // namespace
+
+ContractMeasure MeasureContract(const Characterization& characterization, int agent) {
+  const AgentCharacterization& a = characterization.agents[agent];
+  return {characterization.policy == PolicyMode::kSample ? a.mean_policy_tv : a.frequency_tv,
+          a.max_forbidden_probability};
+}
 
 nlohmann::json ToJson(const Characterization& characterization) {
   nlohmann::json agents = nlohmann::json::array();

@@ -20,6 +20,35 @@
 namespace imbue {
 namespace {
 
+// lambda: a number, or "auto" (the dual update of algo/contract.h).
+void ReadLambda(TableReader& reader, double* lambda, bool* auto_lambda) {
+  const toml::node* node = reader.Find("lambda");
+  if (node == nullptr) return;
+  if (node->is_string()) {
+    if (node->as_string()->get() != "auto") {
+      reader.Fail("lambda", *node, fmt::format("a number >= 0 or \"auto\", got \"{}\"", node->as_string()->get()));
+    }
+    *auto_lambda = true;
+    return;
+  }
+  *auto_lambda = false;
+  reader.Float("lambda", lambda, 0.0, 1e9);
+}
+
+// A contract's tolerances: probabilities, above 0 (a softmax never gives
+// exactly 0 outside a mask, so a tolerance of 0 could never hold) and at most 1.
+void ReadTolerances(TableReader& reader, double* forbidden_probability, double* mean_policy_tv) {
+  reader.Real("forbidden_probability", forbidden_probability, 0.0, 1.0, /*open_min=*/true);
+  reader.Real("mean_policy_tv", mean_policy_tv, 0.0, 1.0, /*open_min=*/true);
+}
+
+void ReadContract(const toml::table& table, RunConfig& config) {
+  TableReader reader(table, "contract");
+  ReadTolerances(reader, &config.contract.max_forbidden_probability, &config.contract.max_mean_policy_tv);
+  reader.Choice("policy", &config.contract.policy, ParseContractPolicy, {"sample", "argmax"});
+  reader.RejectUnknownKeys();
+}
+
 void ReadAgents(const toml::node& node, RunConfig& config) {
   if (!node.is_array_of_tables()) {
     throw ConfigError(fmt::format("'agents'{}: expected an array of tables [[agents]]", Where(node)));
@@ -32,6 +61,7 @@ void ReadAgents(const toml::node& node, RunConfig& config) {
   }
   config.agents.clear();
   config.agent_sets_lambda.clear();
+  config.agent_tolerances.clear();
   for (size_t i = 0; i < array.size(); ++i) {
     const std::string path = fmt::format("agents[{}]", i);
     TableReader reader(*array[i].as_table(), path);
@@ -54,14 +84,50 @@ void ReadAgents(const toml::node& node, RunConfig& config) {
     if (std::abs(sum - 1.0) > 1e-6) {
       reader.Fail("prior", *prior, fmt::format("probabilities summing to 1, they sum to {:.9g}", sum));
     }
+    bool auto_lambda = false;
     double lambda = -1.0;
-    reader.Float("lambda", &lambda, 0.0, 1e9);
-    config.agent_sets_lambda.push_back(lambda >= 0.0);
+    ReadLambda(reader, &lambda, &auto_lambda);
+    config.agent_sets_lambda.push_back(lambda >= 0.0 || auto_lambda);
     spec.lambda = lambda;
+    spec.auto_lambda = auto_lambda;
+    RunConfig::AgentTolerances tolerances;
+    ReadTolerances(reader, &tolerances.forbidden_probability, &tolerances.mean_policy_tv);
+    config.agent_tolerances.push_back(tolerances);
     reader.RejectUnknownKeys();
     config.agents.push_back(spec);
   }
   if (config.agents.empty()) throw ConfigError("'agents': at least one [[agents]] table is needed");
+}
+
+// Each agent's lambda and contract: its own where it gave them, else the
+// defaults; an automatic lambda starts at algo.lambda_initial.
+void ResolveAgentLambdas(RunConfig& config) {
+  const DualLambdaConfig& dual = config.algo.dual;
+  for (size_t i = 0; i < config.agents.size(); ++i) {
+    AgentSpec& spec = config.agents[i];
+    if (!config.agent_sets_lambda[i]) {
+      spec.lambda = config.default_lambda;
+      spec.auto_lambda = config.default_auto_lambda;
+    }
+    if (spec.auto_lambda) {
+      // lambda moves only what the regularizer's penalty weighs.
+      const RegularizerKind kind = config.algo.regularizer;
+      if (kind == RegularizerKind::kMasking || kind == RegularizerKind::kEntropy) {
+        throw ConfigError(fmt::format(
+            "'{}' = \"auto\" with 'algo.regularizer' = \"{}\": {}; the automatic lambda needs a regularizer that "
+            "pulls toward the prior (masked_mean or masked_kl forbid exactly and match the rest)",
+            config.agent_sets_lambda[i] ? fmt::format("agents[{}].lambda", i) : std::string("algo.lambda"),
+            RegularizerKindName(kind),
+            kind == RegularizerKind::kMasking ? "masking has no penalty for lambda to weigh"
+                                              : "the entropy bonus ignores the prior, so no lambda meets a contract"));
+      }
+      spec.lambda = std::clamp(dual.initial, dual.min, dual.max);
+    }
+    spec.contract = config.contract;
+    const RunConfig::AgentTolerances& own = config.agent_tolerances[i];
+    if (own.forbidden_probability >= 0) spec.contract.max_forbidden_probability = own.forbidden_probability;
+    if (own.mean_policy_tv >= 0) spec.contract.max_mean_policy_tv = own.mean_policy_tv;
+  }
 }
 
 std::shared_ptr<const EnvDefinition> ReadEnv(const toml::table* table, int num_agents) {
@@ -107,7 +173,18 @@ void ReadAlgo(const toml::table& table, RunConfig& config) {
   MaddpgConfig& algo = config.algo;
   reader.Float("gamma", &algo.gamma, 0.0, 1.0);
   reader.Float("tau", &algo.tau, 0.0, 1.0, /*open_min=*/true);
-  reader.Float("lambda", &config.default_lambda, 0.0, 1e9);
+  ReadLambda(reader, &config.default_lambda, &config.default_auto_lambda);
+  reader.Float("lambda_initial", &algo.dual.initial, 0.0, 1e9, /*open_min=*/true);
+  reader.Real("lambda_lr", &algo.dual.learning_rate, 0.0, 10.0, /*open_min=*/true);
+  reader.Int("lambda_interval", &algo.dual.interval, 1, 1 << 30);
+  reader.Int("lambda_episodes", &algo.dual.episodes, 1, 1 << 20);
+  reader.Float("lambda_min", &algo.dual.min, 0.0, 1e9, /*open_min=*/true);
+  reader.Float("lambda_max", &algo.dual.max, 0.0, 1e9, /*open_min=*/true);
+  reader.Real("lambda_target_fraction", &algo.dual.target_fraction, 0.0, 1.0, /*open_min=*/true);
+  if (algo.dual.min > algo.dual.max) {
+    reader.Fail("lambda_min", *reader.Find("lambda_min"),
+                fmt::format("a bound at most 'algo.lambda_max' = {}", algo.dual.max));
+  }
   reader.Choice("regularizer", &algo.regularizer, ParseRegularizerKind,
                 {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy", "masking", "masked_kl", "masked_mean"});
   reader.Float("kl_floor", &algo.kl_floor, 0.0, 1.0, /*open_min=*/true, /*open_max=*/true);
@@ -282,11 +359,9 @@ RunConfig ReadRunConfig(const toml::table& root) {
     replay_reader.RejectUnknownKeys();
   }
   if (const toml::table* train = reader.Table("train")) ReadTrain(*train, config);
+  if (const toml::table* contract = reader.Table("contract")) ReadContract(*contract, config);
   reader.RejectUnknownKeys();
-
-  for (size_t i = 0; i < config.agents.size(); ++i) {
-    if (!config.agent_sets_lambda[i]) config.agents[i].lambda = config.default_lambda;
-  }
+  ResolveAgentLambdas(config);
   if (config.algo.batch_size > config.replay_capacity) {
     throw ConfigError(fmt::format("'algo.batch_size' = {} is larger than 'replay.capacity' = {}: a batch must fit "
                                   "in the buffer",
@@ -543,13 +618,27 @@ std::string RunConfigToToml(const RunConfig& config) {
     out += "\n[[agents]]\n";
     line("prior", TomlReals(config.agents[i].prior));
     if (config.agent_sets_lambda.size() > i && config.agent_sets_lambda[i]) {
-      line("lambda", TomlReal(config.agents[i].lambda));
+      line("lambda", config.agents[i].auto_lambda ? TomlString("auto") : TomlReal(config.agents[i].lambda));
+    }
+    if (config.agent_tolerances.size() > i) {
+      const RunConfig::AgentTolerances& own = config.agent_tolerances[i];
+      if (own.forbidden_probability >= 0) line("forbidden_probability", TomlReal(own.forbidden_probability));
+      if (own.mean_policy_tv >= 0) line("mean_policy_tv", TomlReal(own.mean_policy_tv));
     }
   }
   out += "\n[algo]\n";
   line("gamma", TomlReal(algo.gamma));
   line("tau", TomlReal(algo.tau));
-  line("lambda", TomlReal(config.default_lambda));
+  line("lambda", config.default_auto_lambda ? TomlString("auto") : TomlReal(config.default_lambda));
+  if (config.default_auto_lambda || HasAutoLambda(config)) {
+    line("lambda_initial", TomlReal(algo.dual.initial));
+    line("lambda_lr", TomlReal(algo.dual.learning_rate));
+    line("lambda_interval", std::to_string(algo.dual.interval));
+    line("lambda_episodes", std::to_string(algo.dual.episodes));
+    line("lambda_min", TomlReal(algo.dual.min));
+    line("lambda_max", TomlReal(algo.dual.max));
+    line("lambda_target_fraction", TomlReal(algo.dual.target_fraction));
+  }
   line("regularizer", TomlString(RegularizerKindName(algo.regularizer)));
   line("kl_floor", TomlReal(algo.kl_floor));
   line("other_actions", TomlString(OtherActionsName(algo.other_actions)));
@@ -593,6 +682,10 @@ std::string RunConfigToToml(const RunConfig& config) {
   line("batch_threads", std::to_string(algo.batch_threads));
   line("matmul", TomlString(MatmulChoiceName(train.matmul)));
   if (MayUseBf16(train.matmul)) line("bf16_products", ProductRolesToToml(train.bf16_products));
+  out += "\n[contract]\n";
+  line("forbidden_probability", TomlReal(config.contract.max_forbidden_probability));
+  line("mean_policy_tv", TomlReal(config.contract.max_mean_policy_tv));
+  line("policy", TomlString(ContractPolicyName(config.contract.policy)));
   return out;
 }
 

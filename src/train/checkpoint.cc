@@ -63,7 +63,7 @@ size_t SerializedSizeBound(const CheckpointView& c) {
   for (const NetworkStateView& network : t.networks) floats += network.parameters.size();
   for (const OptimizerStateView& adam : t.optimizers) floats += adam.first_moment.size() + adam.second_moment.size();
   for (const MatrixView& m : t.replay.matrices()) floats += static_cast<size_t>(m.size());
-  const size_t doubles = t.episode_returns.size() + c.log.train_returns.size();
+  const size_t doubles = t.episode_returns.size() + t.lambdas.size() + c.log.train_returns.size();
   const size_t fields = 64 * (t.networks.size() + t.optimizers.size()) + 4096;  // Shapes, counts, section frames.
   return floats * sizeof(float) + doubles * sizeof(double) + c.config_toml.size() + t.environments.size() +
          c.log.metrics_csv.size() + c.log.last_check.size() + fields;
@@ -120,6 +120,7 @@ void WriteCheckpoint(const CheckpointView& c, ByteWriter& w) {
     s.Put<int64_t>(t.env_steps);
     s.Put<int64_t>(t.episodes);
     s.PutDoubles(t.episode_returns);
+    s.PutDoubles(t.lambdas);
   });
 
   w.PutSection("RLOG", [&](ByteWriter& s) {
@@ -289,6 +290,8 @@ Status ParseCheckpoint(std::string_view bytes, Checkpoint* c, bool verify_checks
     t.env_steps = r.Get<int64_t>("the step counter");
     t.episodes = r.Get<int64_t>("the episode counter");
     t.episode_returns = r.GetDoubles("the running returns");
+    t.lambdas.clear();
+    if (version >= 6) t.lambdas = r.GetDoubles("the agents' lambdas");
     IMBUE_RETURN_IF_ERROR(r.Finish());
   }
   {

@@ -164,7 +164,7 @@ Status TrainLoop(const RunConfig& config, const fs::path& dir, Trainer& trainer,
     log.rollout_seconds += m.rollout_seconds;
     log.update_seconds += m.update_seconds;
     log.train_returns.push_back(m.train_return);
-    const std::string row = MetricsRow(m) + "\n";
+    const std::string row = MetricsRow(m, HasAutoLambda(config)) + "\n";
     log.metrics_csv += row;
     // Flushed every iteration, so that metrics.csv can be watched while training.
     metrics << row << std::flush;
@@ -224,7 +224,7 @@ void RemoveTemporaryFiles(const fs::path& dir) {
 
 }  // namespace
 
-std::string MetricsHeader(const EnvSpec& spec) {
+std::string MetricsHeader(const EnvSpec& spec, bool lambda_columns) {
   // Action names become column names: anything but letters, digits and '_' is '_'.
   std::vector<std::string> columns;
   for (const std::string& name : spec.action_names) {
@@ -236,16 +236,18 @@ std::string MetricsHeader(const EnvSpec& spec) {
   for (int i = 0; i < spec.num_agents; ++i) {
     header += fmt::format(",agent{0}_critic_loss,agent{0}_actor_loss,agent{0}_regularizer_loss", i);
     for (const std::string& action : columns) header += fmt::format(",agent{}_mean_{}", i, action);
+    if (lambda_columns) header += fmt::format(",agent{}_lambda", i);
   }
   return header;
 }
 
-std::string MetricsRow(const IterationMetrics& m) {
+std::string MetricsRow(const IterationMetrics& m, bool lambda_columns) {
   std::string row = fmt::format("{},{},{},{},{:.6f},{:.6f}", m.iteration, m.env_steps, Number(m.train_return),
                                 m.test_return ? Number(*m.test_return) : "", m.rollout_seconds, m.update_seconds);
   for (const AgentUpdateStats& a : m.agents) {
     row += fmt::format(",{},{},{}", Number(a.critic_loss), Number(a.actor_loss), Number(a.regularizer_loss));
     for (Eigen::Index j = 0; j < a.mean_action.size(); ++j) row += "," + Number(a.mean_action(j));
+    if (lambda_columns) row += "," + Number(a.lambda);
   }
   return row;
 }
@@ -292,7 +294,7 @@ StatusOr<TrainOutcome> TrainToLockedDirectory(const RunConfig& config, const std
   IMBUE_RETURN_IF_ERROR(WriteFileAtomically((dir / "config.toml").string(), config_toml));
   Trainer trainer(config);
   RunLog log;
-  log.metrics_csv = MetricsHeader(config.env_spec()) + "\n";
+  log.metrics_csv = MetricsHeader(config.env_spec(), HasAutoLambda(config)) + "\n";
   log.last_test_return = std::nan("");
   log.matmul_kernel = ResolvedMatmulName(config.train);
   TrainOutcome outcome;

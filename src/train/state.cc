@@ -48,6 +48,7 @@ TrainerStateView ViewOf(const TrainerState& state) {
   view.env_steps = state.env_steps;
   view.episodes = state.episodes;
   view.episode_returns = state.episode_returns;
+  view.lambdas = state.lambdas;
   return view;
 }
 

@@ -30,6 +30,7 @@ RunSeeds RunSeeds::FromSeed(uint64_t seed) {
   seeds.sample = master.Fork();
   seeds.test = master.Fork();
   seeds.stop = master.Fork();
+  seeds.contract = master.Fork();
   return seeds;
 }
 
@@ -54,6 +55,29 @@ Trainer::Trainer(const RunConfig& config)
   test_env_->Reset(seeds.test);
   noise_rng_.Seed(seeds.noise);
   sample_rng_.Seed(seeds.sample);
+  auto_lambda_ = HasAutoLambda(config);
+  if (auto_lambda_) {
+    // Every agent's contract names the same policy: the [contract] table's.
+    contract_options_.episodes = config.algo.dual.episodes;
+    contract_options_.seed = seeds.contract;
+    contract_options_.policy =
+        config.contract.policy == ContractPolicy::kSample ? PolicyMode::kSample : PolicyMode::kArgmax;
+    contract_options_.gamma = config.algo.gamma;
+    // The training distribution: the episodes `imbue eval` measures stay unseen.
+    contract_options_.training_distribution = true;
+  }
+}
+
+void Trainer::StepAutoLambdas() {
+  if (!contract_env_) contract_env_ = MakeEvaluationEnv(*config_.env, contract_options_);
+  const Characterization measured = Characterize(*maddpg_, *config_.env, *contract_env_, contract_options_);
+  for (int i = 0; i < config_.num_agents(); ++i) {
+    AgentSpec& spec = maddpg_->agent(i).spec;
+    if (!spec.auto_lambda) continue;
+    const ContractMeasure measure = MeasureContract(measured, i);
+    spec.lambda = DualLambdaStep(spec.lambda, ContractViolation(measure, spec.contract, config_.algo.dual.target_fraction),
+                                 config_.algo.dual);
+  }
 }
 
 const IterationMetrics& Trainer::RunIteration() {
@@ -117,9 +141,11 @@ const IterationMetrics& Trainer::RunIteration() {
 
   const auto update_start = std::chrono::steady_clock::now();
   metrics.agents.resize(n);
-  for (AgentUpdateStats& stats : metrics.agents) {
+  for (int i = 0; i < n; ++i) {
+    AgentUpdateStats& stats = metrics.agents[i];
     stats.critic_loss = stats.actor_loss = stats.regularizer_loss = 0;
     stats.mean_action.setZero(num_actions);
+    stats.lambda = maddpg_->agent(i).spec.lambda;
   }
   int updates = 0;
   if (replay_.size() >= config_.algo.batch_size) {
@@ -134,6 +160,7 @@ const IterationMetrics& Trainer::RunIteration() {
         metrics.agents[i].actor_loss += update_stats_[i].actor_loss;
         metrics.agents[i].regularizer_loss += update_stats_[i].regularizer_loss;
         metrics.agents[i].mean_action += update_stats_[i].mean_action;
+        metrics.agents[i].lambda = update_stats_[i].lambda;  // The iteration's last.
       }
       ++updates;
     }
@@ -145,6 +172,9 @@ const IterationMetrics& Trainer::RunIteration() {
       stats.regularizer_loss /= updates;
       stats.mean_action /= static_cast<float>(updates);
     }
+  }
+  if (auto_lambda_ && updates > 0 && metrics.divergence.empty() && iteration_ % config_.algo.dual.interval == 0) {
+    StepAutoLambdas();
   }
   metrics.update_seconds = SecondsSince(update_start);
 
@@ -208,6 +238,7 @@ TrainerStateView Trainer::ViewState() const {
   view.env_steps = env_steps_;
   view.episodes = episodes_;
   view.episode_returns = episode_returns_;
+  for (int i = 0; i < maddpg_->num_agents(); ++i) view.lambdas.push_back(maddpg_->agent(i).spec.lambda);
   return view;
 }
 
@@ -241,6 +272,7 @@ void Trainer::CaptureState(TrainerState* state) const {
   state->env_steps = view.env_steps;
   state->episodes = view.episodes;
   state->episode_returns.assign(view.episode_returns.begin(), view.episode_returns.end());
+  state->lambdas = view.lambdas;
 }
 
 StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerStateView& state, bool make_environments) const {
@@ -305,6 +337,21 @@ StatusOr<Trainer::CheckedParts> Trainer::CheckedState(const TrainerStateView& st
       !std::all_of(state.episode_returns.begin(), state.episode_returns.end(), [](double r) { return std::isfinite(r); })) {
     return Status::Error(fmt::format("holds {} running episode returns (need {} finite values)", state.episode_returns.size(), n));
   }
+  if (!state.lambdas.empty()) {
+    // A fixed lambda is the config's; an automatic one within its bounds.
+    bool fits = state.lambdas.size() == static_cast<size_t>(n);
+    for (int i = 0; fits && i < n; ++i) {
+      const AgentSpec& spec = config_.agents[i];
+      const double lambda = state.lambdas[i];
+      fits = spec.auto_lambda ? (lambda >= config_.algo.dual.min && lambda <= config_.algo.dual.max)
+                              : lambda == spec.lambda;
+    }
+    if (!fits) {
+      return Status::Error(fmt::format("holds {} agents' lambdas that do not fit the config's {} agents (a fixed lambda "
+                                       "must be the config's, an automatic one within algo.lambda_min and _max)",
+                                       state.lambdas.size(), n));
+    }
+  }
   const std::string kind(config_.env->kind());
   if (state.env_kind != kind) {
     return Status::Error(fmt::format("holds the state of a \"{}\" environment, the config trains on \"{}\"",
@@ -362,6 +409,7 @@ Status Trainer::RestoreState(const TrainerState& state) {
   env_steps_ = state.env_steps;
   episodes_ = state.episodes;
   episode_returns_ = state.episode_returns;
+  for (size_t i = 0; i < state.lambdas.size(); ++i) maddpg_->agent(static_cast<int>(i)).spec.lambda = state.lambdas[i];
   return OkStatus();
 }
 

@@ -10,6 +10,7 @@
 
 #include <Eigen/Core>
 
+#include "imbue/algo/contract.h"
 #include "imbue/algo/losses.h"
 #include "imbue/algo/regularizer.h"
 #include "imbue/core/thread_team.h"
@@ -31,7 +32,11 @@ bool ParseOtherActions(const std::string& name, OtherActions* other);
 
 struct AgentSpec {
   std::vector<double> prior;  // pi0_i over the M actions; sums to 1.
-  double lambda = 2.0;        // lambda_i; 0 is plain MADDPG.
+  double lambda = 2.0;        // lambda_i; 0 is plain MADDPG. With auto_lambda, its current value.
+  // lambda = "auto": the trainer's dual steps move lambda toward the
+  // contract's tolerances (algo/contract.h).
+  bool auto_lambda = false;
+  CharacterContract contract;
 };
 
 struct MaddpgConfig {
@@ -55,6 +60,7 @@ struct MaddpgConfig {
   // the last bits from other counts. Needs agent_threads = 1.
   int batch_threads = 1;
   double gradient_clip = 0.0;  // Max L2 norm of each network's gradient per step; 0 = no clipping.
+  DualLambdaConfig dual;       // The agents with auto_lambda.
   // The kernel and Eigen threads every Act and Update runs with, on the calling
   // thread and the team's (train.matmul, train.threads).
   nn::ComputeSettings compute;
@@ -78,6 +84,9 @@ struct AgentUpdateStats {
   double actor_loss = 0;
   double regularizer_loss = 0;    // The penalty R before lambda.
   Eigen::VectorXf mean_action;    // Batch mean of mu_i(o_i) [M].
+  // The largest probability mu_i gives the actions its prior forbids, in any state of the batch.
+  double max_forbidden_probability = 0;
+  double lambda = 0;              // The lambda_i this update used.
   // Set when a loss, a gradient or a parameter stopped being finite in this
   // update, naming it ("agent 0 critic gradient"); empty otherwise.
   std::string divergence;
@@ -147,6 +156,8 @@ class Maddpg {
     LossScratch<float> loss;
   };
 
+  // The update of every agent on the whole batch, on this thread or the agents' team.
+  void UpdateWhole(const ReplayBatch& batch, bool current_actions, std::vector<AgentUpdateStats>& stats);
   // actor_forward_done: the actor's last Forward was mu_i(o_i) on this batch.
   void UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_done, AgentUpdateStats& stat);
   // Update and UpdateAgent with the batch split by columns into `parts` ranges

@@ -53,6 +53,8 @@ struct AgentCharacterization {
   double mean_policy_kl = 0;          // KL(prior || mu-bar), in nats.
   double mean_policy_tv = 0;          // Total variation, (1/2) sum |mu-bar - prior|.
   double mean_forbidden_probability = 0;  // mu-bar's mass on the forbidden actions.
+  // The forbidden actions' largest mass in mu_i(o) over the visited states.
+  double max_forbidden_probability = 0;
   double frequency_tv = 0;            // Total variation between the executed frequencies and the prior.
   // Simplex actions executed as weights (the deterministic policy): the mean
   // weight of each class, the share of steps it was held above
@@ -127,6 +129,12 @@ Characterization Characterize(Maddpg& maddpg, const EnvDefinition& env_definitio
 StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<double>>& priors,
                                                 const EnvDefinition& env_definition,
                                                 const EvaluationOptions& options);
+
+// What a characterization measured of agent i's contract (algo/contract.h):
+// the distance to the prior of its mean policy under the policy it ran (the
+// mean of mu with kSample; the executed frequencies, or the weights held,
+// with kArgmax), and the forbidden actions' largest mass in a visited state.
+ContractMeasure MeasureContract(const Characterization& characterization, int agent);
 
 nlohmann::json ToJson(const Characterization& characterization);
 // A table for the terminal.

@@ -88,7 +88,17 @@ struct RunConfig {
   std::vector<AgentSpec> agents;
   MaddpgConfig algo;
   double default_lambda = 2.0;    // algo.lambda: the lambda of agents that name none.
-  std::vector<bool> agent_sets_lambda;  // Whether agents[i] gave its own lambda.
+  bool default_auto_lambda = false;     // algo.lambda = "auto".
+  std::vector<bool> agent_sets_lambda;  // Whether agents[i] gave its own lambda (a number or "auto").
+  // [contract]: the tolerances of agents that state none, and the policy
+  // they are stated for. agents[i].forbidden_probability and
+  // .mean_policy_tv override them; negative where agents[i] gave none.
+  CharacterContract contract;
+  struct AgentTolerances {
+    double forbidden_probability = -1;
+    double mean_policy_tv = -1;
+  };
+  std::vector<AgentTolerances> agent_tolerances;
   ExplorationConfig explore;
   int replay_capacity = 2048;
   TrainConfig train;
@@ -96,6 +106,14 @@ struct RunConfig {
   int num_agents() const { return static_cast<int>(agents.size()); }
   const EnvSpec& env_spec() const { return env->spec(); }
 };
+
+// Whether any agent's lambda is "auto": its dual steps are logged and checkpointed.
+inline bool HasAutoLambda(const RunConfig& config) {
+  for (const AgentSpec& agent : config.agents) {
+    if (agent.auto_lambda) return true;
+  }
+  return false;
+}
 
 // Whether TOML text gives a value for a dotted key ("train.matmul"); false
 // for text that does not parse.

@@ -14,6 +14,7 @@
 //     ENVS  string environment kind | the training, then the testing
 //           environment, each as its MultiAgentEnv::Save writes it
 //     LOOP  i64 iteration, env_steps, episodes | f64 vector of running returns
+//           | f64 vector of the agents' lambdas (an automatic one's dual value)
 //     RLOG  metrics.csv text | f64 vector of train returns | f64 last test
 //           return, rollout, update and wall seconds | i64 sessions |
 //           the stopping rule's: i64 checks, passing checks, stopped-at
@@ -22,7 +23,8 @@
 //   u64 XXH3-64 of every preceding byte
 // Vectors, matrices, strings and generators are coded as io/coding.h says.
 //
-// Format 4 differs only in RLOG, which ends at the last check (it does not
+// Format 5 differs only in LOOP, which ends at the running returns (every
+// lambda was the config's). Format 4 differs from 5 only in RLOG, which ends at the last check (it does not
 // say which kernel computed). Format 3 differs from 4 only in RLOG, which
 // ends at the sessions (no run of it had a stopping rule). Format 2 differs
 // from 3 only in ENVS: it has no kind (every format-2 run trained on the
@@ -40,7 +42,7 @@
 namespace imbue {
 
 inline constexpr char kCheckpointMagic[8] = {'I', 'M', 'B', 'U', 'E', 'C', 'K', 'P'};
-inline constexpr uint32_t kCheckpointVersion = 5;  // What this build writes.
+inline constexpr uint32_t kCheckpointVersion = 6;  // What this build writes.
 inline constexpr uint32_t kOldestReadableCheckpointVersion = 2;
 
 // Where each section lies in a parsed file, for `imbue inspect`.

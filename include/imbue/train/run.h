@@ -69,8 +69,10 @@ struct TrainOutcome {
 
 // The CSV header of metrics.csv: per agent, a mean-probability column for
 // each of the environment's actions, named after it.
-std::string MetricsHeader(const EnvSpec& spec);
-std::string MetricsRow(const IterationMetrics& metrics);
+// lambda_columns: each agent's lambda after the iteration, for runs with an
+// automatic lambda (HasAutoLambda); other runs' metrics.csv keep their columns.
+std::string MetricsHeader(const EnvSpec& spec, bool lambda_columns = false);
+std::string MetricsRow(const IterationMetrics& metrics, bool lambda_columns = false);
 
 // Trains config into run_dir. A config problem is caught before anything is
 // written.

@@ -57,6 +57,10 @@ struct TrainerState {
   int64_t env_steps = 0;
   int64_t episodes = 0;   // Training episodes ended so far.
   std::vector<double> episode_returns;  // Per agent, of the running episode.
+  // Per agent, the lambda the next update uses: what an automatic lambda's
+  // dual steps reached (format 6; empty from older formats, whose lambdas
+  // were all fixed, so the config's stand).
+  std::vector<double> lambdas;
 };
 
 // The same state borrowed from whoever holds it (a live Trainer, or a
@@ -106,6 +110,7 @@ struct TrainerStateView {
   int64_t env_steps = 0;
   int64_t episodes = 0;
   std::span<const double> episode_returns;
+  std::vector<double> lambdas;  // Owned: a few numbers, read from the live agents.
 };
 
 MatrixView ViewOf(const Eigen::MatrixXf& matrix);

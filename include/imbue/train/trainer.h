@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "imbue/algo/maddpg.h"
+#include "imbue/analysis/characterization.h"
 #include "imbue/config/config.h"
 #include "imbue/core/status.h"
 #include "imbue/env/env.h"
@@ -44,7 +45,8 @@ struct RunSeeds {
   uint64_t noise;   // Exploration.
   uint64_t sample;  // Replay sampling.
   uint64_t test;    // Testing-return episodes.
-  uint64_t stop;    // The stopping rule's check episodes (train/stopping.h); forked last, so the others are as before.
+  uint64_t stop;    // The stopping rule's check episodes (train/stopping.h); forked after the others, so they are as before.
+  uint64_t contract;  // The automatic lambda's check episodes; forked last.
   static RunSeeds FromSeed(uint64_t seed);
 };
 
@@ -123,6 +125,13 @@ class Trainer {
   std::vector<int> executed_;
   ReplayBatch batch_;
   std::vector<AgentUpdateStats> update_stats_;
+
+  // lambda = "auto": every algo.lambda_interval iterations, the contract's
+  // check episodes under its policy, and each automatic lambda's dual step.
+  void StepAutoLambdas();
+  bool auto_lambda_ = false;
+  EvaluationOptions contract_options_;
+  std::unique_ptr<MultiAgentEnv> contract_env_;  // Made at the first check.
   IterationMetrics metrics_;
 };
 
