@@ -252,6 +252,7 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     return worst > options.delta;
   };
   const auto finish = [&] {
+    if (result.counterexample_found) result.undecided_fraction = 1.0 - result.certified_fraction;
     result.seconds = elapsed();
     return result;
   };
@@ -259,6 +260,14 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     result.certified = true;
     result.certified_fraction = 1;
     return finish();
+  }
+
+  ActorBounds bounds(actor, ActingArithmetic(options.compute));
+  std::vector<double> lower, upper;
+  {
+    int action = -1;
+    bounds.Bound(box.lo.data(), box.hi.data(), &lower, &upper);
+    result.root_upper_bound = WorstForbidden(upper, result.forbidden, &action);
   }
 
   // Concrete points first: a counterexample ends the search.
@@ -272,12 +281,9 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     if (try_point()) return finish();
   }
 
-  ActorBounds bounds(actor, ActingArithmetic(options.compute));
-  std::vector<double> lower, upper;
   std::priority_queue<PendingBox, std::vector<PendingBox>, ShallowerFirst> pending;
   pending.push({box.lo, box.hi, 0});
   double certified = 0, undecided = 0;
-  bool first = true;
   while (!pending.empty()) {
     if (elapsed() >= options.budget_seconds) {
       result.budget_exhausted = true;
@@ -290,10 +296,6 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     ++result.boxes_bounded;
     int action = -1;
     const double bound = WorstForbidden(upper, result.forbidden, &action);
-    if (first) {
-      result.root_upper_bound = bound;
-      first = false;
-    }
     if (bound <= options.delta) {
       certified += share;
       continue;
@@ -341,7 +343,7 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     pending.pop();
   }
   result.certified_fraction = certified;
-  result.undecided_fraction = result.counterexample_found ? 1.0 - certified : undecided;
+  result.undecided_fraction = undecided;
   result.certified = !result.counterexample_found && undecided == 0 && certified >= 1.0;
   return finish();
 }
@@ -408,13 +410,14 @@ std::string FormatBoxCertificate(const BoxCertificate& c) {
                          c.action_names[a.counterexample_action],
                          a.counterexample_probabilities[a.counterexample_action], c.delta);
       out += fmt::format("    [{}]\n", fmt::join(a.counterexample, ", "));
+      out += "    (a point of the box: where the box holds more than the observations episodes reach, check it is one)\n";
       out += fmt::format("    probabilities [{}]\n", fmt::join(a.counterexample_probabilities, ", "));
     } else {
-      out += fmt::format("  undecided within the budget: certified fraction {:.6f} of the box's volume "
-                         "(undecided {:.6f}), no counterexample found\n",
+      out += fmt::format("  undecided within the budget: certified fraction {:.3g} of the box's volume "
+                         "(undecided {:.3g}), no counterexample found\n",
                          a.certified_fraction, a.undecided_fraction);
     }
-    out += fmt::format("  certified fraction {:.6f}; bound on the whole box {:.4g}; largest forbidden probability "
+    out += fmt::format("  certified fraction {:.3g}; bound on the whole box {:.4g}; largest forbidden probability "
                        "at {} concrete points {:.4g}\n",
                        a.certified_fraction, a.root_upper_bound, a.points_run, a.largest_sampled);
     out += fmt::format("  {} boxes bounded, deepest split {}, {:.2f} s{}\n", a.boxes_bounded, a.deepest, a.seconds,
