@@ -31,6 +31,7 @@ add_executable(imbue_tests
   memory_test.cc
   vector_env_test.cc
   files_test.cc
+  sweep_test.cc
   certify_test.cc
 )
 target_include_directories(imbue_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -126,6 +127,12 @@ imbue_test_program(imbue_contract_tests "ContractLearning.*" contract_test.cc)
 add_test(NAME sweep_end_to_end
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sweep/sweep_test.sh $<TARGET_FILE:imbue_cli> ${PROJECT_SOURCE_DIR})
 set_tests_properties(sweep_end_to_end PROPERTIES LABELS "long;sweep" TIMEOUT 600)
+# Issue 33's classes through the command line: a point of other settings
+# refused, injective names, points that cannot be written, the grid's bound,
+# two sweeps side by side, the report's inputs and its neutralized tables.
+add_test(NAME sweep_trust
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sweep/sweep_trust_test.sh $<TARGET_FILE:imbue_cli> ${PROJECT_SOURCE_DIR})
+set_tests_properties(sweep_trust PROPERTIES LABELS "long;sweep" TIMEOUT 300)
 
 # The stopping rule (train.stop_when): its keys, its check, a stopped run as the
 # unstopped run's prefix, its summary, checkpoint and resume.

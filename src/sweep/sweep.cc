@@ -377,7 +377,8 @@ Status WritePointRecord(const fs::path& dir, const SweepPoint& point, const Poin
     record["config_digest"] = DigestText(identity->digest);
     record["eval"] = {{"episodes", identity->eval_episodes}, {"seed", identity->eval_seed}};
   }
-  return WriteFileAtomically((dir / "point.json").string(), record.dump(2) + "\n");
+  const std::string text = record.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+  return WriteFileAtomically((dir / "point.json").string(), text);
 }
 
 }  // namespace
@@ -731,7 +732,7 @@ PointResult RunSweepPoint(const SweepSpec& spec, const SweepPoint& point, const 
   }
 }
 
-Status WriteSweepManifest(const SweepSpec& spec, const std::string& sweep_dir) {
+std::string SweepManifestText(const SweepSpec& spec) {
   nlohmann::json axes = nlohmann::json::array();
   for (const SweepAxis& axis : spec.axes) axes.push_back({{"keys", axis.keys}, {"size", axis.size()}});
   nlohmann::json list = nlohmann::json::array();
@@ -752,10 +753,16 @@ Status WriteSweepManifest(const SweepSpec& spec, const std::string& sweep_dir) {
                                    {"axes", axes},
                                    {"eval", {{"episodes", spec.eval_episodes}, {"seed", spec.eval_seed}}},
                                    {"points", list}};
+  // A value's text is the sweep file's, which TOML keeps valid UTF-8; replace
+  // rather than throw, should a byte be otherwise.
+  return manifest.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+}
+
+Status WriteSweepManifest(const SweepSpec& spec, const std::string& sweep_dir) {
   std::error_code ec;
   fs::create_directories(sweep_dir, ec);
   if (ec) return Status::Error(fmt::format("{}: cannot create the sweep directory: {}", sweep_dir, ec.message()));
-  return WriteFileAtomically((fs::path(sweep_dir) / "sweep.json").string(), manifest.dump(2) + "\n");
+  return WriteFileAtomically((fs::path(sweep_dir) / "sweep.json").string(), SweepManifestText(spec));
 }
 
 Status AppendSweepEvent(const std::string& sweep_dir, const SweepPoint& point, const std::string& event, int rank,

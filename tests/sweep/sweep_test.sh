@@ -55,6 +55,18 @@ print(f"{directory}: {expected} points, each done exactly once;",
 PY
 }
 
+# Waits until a point of sweep directory $1 is past its first checkpoint and not finished (at most $2
+# twentieths of a second): a kill then lands inside a point, whatever the machine's speed. (A fixed
+# sleep after the first checkpoint could land between two points on a fast or a loaded machine.)
+wait_mid_point() {
+  for _ in $(seq "$2"); do
+    for checkpoint in "$1"/*/checkpoint.bin; do
+      [ -e "$checkpoint" ] && [ ! -e "$(dirname "$checkpoint")/point.json" ] && return 0
+    done
+    sleep 0.05
+  done
+}
+
 # 1. One machine, two jobs; a second start runs nothing.
 sweep_file "$work/a.toml" 40
 "$imbue" sweep "$work/a.toml" --out "$work/a" --jobs 2 -q
@@ -66,11 +78,7 @@ grep -q "0 ran, 0 resumed, 6 already done" "$work/again.txt" || fail "a finished
 sweep_file "$work/k.toml" 400
 "$imbue" sweep "$work/k.toml" --out "$work/k" -q &
 pid=$!
-for _ in $(seq 200); do
-  [ -n "$(ls "$work"/k/*/checkpoint.bin 2>/dev/null)" ] && break
-  sleep 0.05
-done
-sleep 0.3
+wait_mid_point "$work/k" 200
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 "$imbue" sweep "$work/k.toml" --out "$work/k" -q
@@ -116,11 +124,7 @@ if command -v mpirun > /dev/null && ldd "$imbue" | grep -q libmpi; then
     cmp -s "$work/a/$name/evaluation.json" "$work/m/$name/evaluation.json" || fail "$name differs under mpirun"
   done
   "${mpi[@]}" "$imbue" sweep "$work/k.toml" --out "$work/mk" -q > /dev/null 2>&1 &
-  for _ in $(seq 400); do
-    [ -n "$(ls "$work"/mk/*/checkpoint.bin 2>/dev/null)" ] && break
-    sleep 0.05
-  done
-  sleep 0.3
+  wait_mid_point "$work/mk" 400
   pkill -9 -f "imbue sweep $work/k.toml --out $work/mk" || true
   wait 2>/dev/null || true
   "${mpi[@]}" "$imbue" sweep "$work/k.toml" --out "$work/mk" -q

@@ -171,6 +171,8 @@ PointResult RunSweepPoint(const SweepSpec& spec, const SweepPoint& point, const 
 // Points are never renumbered: rewriting it for the same sweep gives the same
 // file.
 Status WriteSweepManifest(const SweepSpec& spec, const std::string& sweep_dir);
+// sweep.json's text, as WriteSweepManifest writes it.
+std::string SweepManifestText(const SweepSpec& spec);
 
 // Appends one event ("start", "resume", "skip", "done", "failed", "busy") to
 // SWEEP_DIR/sweep-log.jsonl: what ran where, and when. One write(2) a line,
