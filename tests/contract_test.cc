@@ -128,6 +128,39 @@ TEST(MeasureContract, ReadsTheMeanPolicyWhenSampledTheFrequenciesUnderArgmaxAndT
   EXPECT_EQ(MeasureContract(measured, 0).mean_policy_tv, 0.2);
 }
 
+TEST(JudgeContracts, SaysWhichTermHoldsUnderWhichPolicyAndHowTheForbiddenOneWasEstablished) {
+  Characterization measured;
+  measured.policy = PolicyMode::kSample;
+  measured.episodes = 1000;
+  measured.agents.resize(2);
+  measured.agents[0].mean_policy_tv = 0.03;
+  measured.agents[0].max_forbidden_probability = 0.002;
+  measured.agents[1].mean_policy_tv = 0.08;
+  measured.agents[1].frequency_tv = 0.01;
+  const CharacterContract sampled{0.01, 0.05, ContractPolicy::kSample};
+  const CharacterContract argmax{0.01, 0.05, ContractPolicy::kArgmax};
+  JudgeContracts(measured, {sampled, sampled}, /*masked=*/false);
+  ASSERT_TRUE(measured.agents[0].contract && measured.agents[1].contract);
+  EXPECT_TRUE(measured.agents[0].contract->holds());
+  EXPECT_FALSE(measured.agents[0].contract->forbidden_by_construction);
+  EXPECT_FALSE(measured.agents[1].contract->holds());
+  EXPECT_TRUE(measured.agents[1].contract->forbidden_holds);
+  EXPECT_FALSE(measured.agents[1].contract->mean_holds);
+  const nlohmann::json json = ToJson(measured);
+  EXPECT_EQ(json["agents"][1]["contract"]["holds"], false);
+  EXPECT_EQ(json["agents"][0]["contract"]["forbidden_established"], "sampled (the visited states only)");
+  const std::string text = FormatCharacterization(measured);
+  EXPECT_NE(text.find("contract (sample policy)    : broken"), std::string::npos) << text;
+
+  // Stated for argmax, evaluated by sampling: the mean term is not judged, so the contract does not hold.
+  JudgeContracts(measured, {argmax, argmax}, /*masked=*/true);
+  EXPECT_FALSE(measured.agents[0].contract->under_its_policy);
+  EXPECT_FALSE(measured.agents[0].contract->holds());
+  EXPECT_TRUE(measured.agents[0].contract->forbidden_by_construction);
+  EXPECT_TRUE(ToJson(measured)["agents"][0]["contract"]["mean_holds"].is_null());
+  EXPECT_NE(FormatCharacterization(measured).find("not measured (run eval with --policy argmax)"), std::string::npos);
+}
+
 // The largest forbidden mass is over every visited state, not the mean's:
 // an untrained actor under the per-state KL gives the forbidden action some
 // mass in every state, and masking gives it exactly none.

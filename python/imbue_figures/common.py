@@ -247,6 +247,13 @@ def characterization_title(index, agent, describe_prior=prior_label, width=None)
         divergences.append(f"TV {agent['mean_policy_tv']:.3g}")
     if divergences:
         lines.append(", ".join(divergences))
+    contract = agent.get("contract")
+    if contract is not None:
+        verdict = ("not judged (another policy)" if contract["mean_holds"] is None
+                   else "holds" if contract["holds"] else "broken")
+        forbidden = "masked" if contract["forbidden_established"].startswith("by construction") else "sampled"
+        lines.append(f"contract ({contract['policy']}: TV <= {contract['mean_policy_tv']:g}, forbidden <= "
+                     f"{contract['forbidden_probability']:g}, {forbidden}): {verdict}")
     if width is not None:
         lines = [textwrap.fill(line, width) for line in lines]
     return "\n".join(lines)

@@ -168,7 +168,30 @@ def parse_evaluation_agent(obj, where, action_names, action_kind=DISCRETE):
     }
     for key in EVALUATION_AGENT_OPTIONAL_NUMBERS:
         agent[key] = optional_number(obj, key, where)
+    agent["contract"] = parse_contract(obj.get("contract"), f"{where}.contract")
     return agent
+
+
+def parse_contract(obj, where):
+    """The agent's contract verdict (characterization.cc's ContractJson), or None where the evaluation has none:
+    whether it holds, and how each term was established."""
+    if obj is None:
+        return None
+    if not isinstance(obj, dict):
+        raise InputError(f"{where}: expected an object")
+    holds = require_key(obj, "holds", where)
+    if not isinstance(holds, bool):
+        raise InputError(f"{where}.holds: expected true or false, got {quoted(holds)}")
+    mean_holds = obj.get("mean_holds")
+    if mean_holds is not None and not isinstance(mean_holds, bool):
+        raise InputError(f"{where}.mean_holds: expected true, false or null, got {quoted(mean_holds)}")
+    return {"holds": holds, "mean_holds": mean_holds,
+            "policy": require_name(require_key(obj, "policy", where), f"{where}.policy"),
+            "mean_policy_tv": require_probability(require_key(obj, "mean_policy_tv", where), f"{where}.mean_policy_tv"),
+            "forbidden_probability": require_probability(require_key(obj, "forbidden_probability", where),
+                                                         f"{where}.forbidden_probability"),
+            "forbidden_established": require_name(require_key(obj, "forbidden_established", where),
+                                                  f"{where}.forbidden_established")}
 
 
 def parse_action_kind(obj, path):

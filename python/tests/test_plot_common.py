@@ -226,6 +226,22 @@ class ActionNamesTest(TempDirTestCase):
         self.assertEqual(common.characterization_title(0, agent),
                          "agent 0, prior [.3, .3, .2, .2, 0]\nforbidden actions: 3")
 
+    def test_the_title_says_whether_the_contract_holds_and_how_its_forbidden_term_was_established(self):
+        agent = {"prior": CAUTIOUS, "action_frequencies": [0.2] * 5, "forbidden_actions": 0, "mean_policy": None,
+                 "contract": {"holds": True, "mean_holds": True, "policy": "sample", "mean_policy_tv": 0.05,
+                              "forbidden_probability": 0.01,
+                              "forbidden_established": "by construction (masked in every state)"}}
+        self.assertTrue(common.characterization_title(0, agent).endswith(
+            "contract (sample: TV <= 0.05, forbidden <= 0.01, masked): holds"))
+        agent["contract"].update(holds=False, mean_holds=None, forbidden_established="sampled (the visited states only)")
+        self.assertTrue(common.characterization_title(0, agent).endswith("sampled): not judged (another policy)"))
+
+    def test_a_contract_of_the_wrong_shape_is_refused_naming_it(self):
+        from imbue_figures import run_files
+        from imbue_figures.inputs import InputError
+        with self.assertRaisesRegex(InputError, r"agents\[0\]\.contract\.holds"):
+            run_files.parse_contract({"holds": "yes"}, "evaluation.json: agents[0].contract")
+
     def test_any_action_count_plots(self):
         for count in (2, 7, 16):
             with self.subTest(actions=count):

@@ -155,7 +155,8 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
   context.gamma = options.gamma;
   context.costly_baselines = options.costly_baselines;
   context.priors = priors;
-  std::unique_ptr<EpisodeAnalyzer> analyzer = env_definition.MakeAnalyzer(context);
+  std::unique_ptr<EpisodeAnalyzer> analyzer =
+      options.environment_figures ? env_definition.MakeAnalyzer(context) : nullptr;
 
   Characterization result;
   result.env_kind = std::string(env_definition.kind());
@@ -307,6 +308,64 @@ ContractMeasure MeasureContract(const Characterization& characterization, int ag
           a.max_forbidden_probability};
 }
 
+void JudgeContracts(Characterization& characterization, const std::vector<CharacterContract>& contracts, bool masked) {
+  for (size_t i = 0; i < characterization.agents.size() && i < contracts.size(); ++i) {
+    ContractVerdict verdict;
+    verdict.contract = contracts[i];
+    verdict.forbidden_by_construction = masked;
+    const PolicyMode stated =
+        contracts[i].policy == ContractPolicy::kSample ? PolicyMode::kSample : PolicyMode::kArgmax;
+    verdict.under_its_policy = characterization.policy == stated;
+    const ContractMeasure measure = MeasureContract(characterization, static_cast<int>(i));
+    verdict.max_forbidden_probability = measure.max_forbidden_probability;
+    verdict.mean_policy_tv = measure.mean_policy_tv;
+    verdict.forbidden_holds = measure.max_forbidden_probability <= contracts[i].max_forbidden_probability;
+    verdict.mean_holds = measure.mean_policy_tv <= contracts[i].max_mean_policy_tv;
+    characterization.agents[i].contract = verdict;
+  }
+}
+
+namespace {
+
+nlohmann::json ContractJson(const ContractVerdict& v, const Characterization& c) {
+  return {{"forbidden_probability", v.contract.max_forbidden_probability},
+          {"mean_policy_tv", v.contract.max_mean_policy_tv},
+          {"policy", ContractPolicyName(v.contract.policy)},
+          {"measured_max_forbidden_probability", v.max_forbidden_probability},
+          {"measured_mean_policy_tv", v.mean_policy_tv},
+          {"forbidden_holds", v.forbidden_holds},
+          {"mean_holds", v.under_its_policy ? nlohmann::json(v.mean_holds) : nlohmann::json(nullptr)},
+          {"holds", v.holds()},
+          {"forbidden_established", v.forbidden_by_construction ? "by construction (masked in every state)"
+                                                                : "sampled (the visited states only)"},
+          {"mean_established", v.under_its_policy ? fmt::format("sampled ({} episodes)", c.episodes)
+                                                  : fmt::format("not measured: the evaluation ran the {} policy",
+                                                                PolicyModeName(c.policy))}};
+}
+
+// The contract's lines for the terminal table.
+std::string FormatContract(const ContractVerdict& v, const Characterization& c) {
+  std::string out = fmt::format("  contract ({} policy)    : {}\n", ContractPolicyName(v.contract.policy),
+                                !v.under_its_policy ? "not judged: the evaluation ran another policy"
+                                : v.holds()         ? "holds"
+                                                    : "broken");
+  out += fmt::format("    forbidden mass <= {:g} in any state: {} (largest {:.2e}, {})\n",
+                     v.contract.max_forbidden_probability, v.forbidden_holds ? "yes" : "no",
+                     v.max_forbidden_probability,
+                     v.forbidden_by_construction ? "0 by construction: masked in every state"
+                                                 : "over the visited states only; imbue certify covers every state");
+  if (v.under_its_policy) {
+    out += fmt::format("    mean policy TV <= {:g}: {} ({:.4f}, sampled over {} episodes)\n", v.contract.max_mean_policy_tv,
+                       v.mean_holds ? "yes" : "no", v.mean_policy_tv, c.episodes);
+  } else {
+    out += fmt::format("    mean policy TV <= {:g}: not measured (run eval with --policy {})\n",
+                       v.contract.max_mean_policy_tv, ContractPolicyName(v.contract.policy));
+  }
+  return out;
+}
+
+}  // namespace
+
 nlohmann::json ToJson(const Characterization& characterization) {
   nlohmann::json agents = nlohmann::json::array();
   for (size_t i = 0; i < characterization.agents.size(); ++i) {
@@ -323,6 +382,8 @@ nlohmann::json ToJson(const Characterization& characterization) {
                             {"mean_policy_kl", a.mean_policy_kl},
                             {"mean_policy_tv", a.mean_policy_tv},
                             {"mean_forbidden_probability", a.mean_forbidden_probability}};
+    agent["max_forbidden_probability"] = a.max_forbidden_probability;
+    if (a.contract) agent["contract"] = ContractJson(*a.contract, characterization);
     if (!a.mean_weights.empty()) {
       agent["mean_weights"] = a.mean_weights;
       agent["time_held"] = a.time_held;
@@ -370,9 +431,10 @@ std::string FormatWeights(const Characterization& c, const AgentCharacterization
                        a.episodes);
   }
   out += fmt::format("  mean return             : {:.3f}\n", a.mean_return);
+  const double tolerance = a.contract ? a.contract->contract.max_mean_policy_tv : kPriorMatchTolerance;
   out += fmt::format("  mean weights vs prior   : KL(prior||w) {:.4f}, TV {:.4f}; matched (TV<={:.2f}): {}\n",
-                     a.mean_policy_kl, a.mean_policy_tv, kPriorMatchTolerance,
-                     a.mean_policy_tv <= kPriorMatchTolerance ? "yes" : "no");
+                     a.mean_policy_kl, a.mean_policy_tv, tolerance, a.mean_policy_tv <= tolerance ? "yes" : "no");
+  if (a.contract) out += FormatContract(*a.contract, c);
   out += a.environment_text;
   return out;
 }
@@ -417,9 +479,11 @@ std::string FormatCharacterization(const Characterization& c) {
     out += fmt::format("  mean return             : {:.3f}\n", a.mean_return);
     out += fmt::format("  mean mu vs prior        : KL(prior||mu) {:.4f}, TV {:.4f}; executed frequencies TV {:.4f}\n",
                        a.mean_policy_kl, a.mean_policy_tv, a.frequency_tv);
-    auto verdict = [](double tv) { return tv <= kPriorMatchTolerance ? "yes" : "no"; };
-    out += fmt::format("  prior matched (TV<={:.2f}): in distribution {}, in executed frequencies {}\n",
-                       kPriorMatchTolerance, verdict(a.mean_policy_tv), verdict(a.frequency_tv));
+    const double tolerance = a.contract ? a.contract->contract.max_mean_policy_tv : kPriorMatchTolerance;
+    auto verdict = [&](double tv) { return tv <= tolerance ? "yes" : "no"; };
+    out += fmt::format("  prior matched (TV<={:.2f}): in distribution {}, in executed frequencies {}\n", tolerance,
+                       verdict(a.mean_policy_tv), verdict(a.frequency_tv));
+    if (a.contract) out += FormatContract(*a.contract, c);
     out += a.environment_text;
   }
   if (c.action_kind == ActionKind::kSimplex) {

@@ -537,7 +537,14 @@ StatusOr<Characterization> EvaluateRun(const RunConfig& config, Maddpg* maddpg,
     return Status::Error(fmt::format("the {} policy is a trained run's: it needs a run directory, not a config",
                                      PolicyModeName(options.policy)));
   }
-  return Characterize(*maddpg, *config.env, options);
+  Characterization measured = Characterize(*maddpg, *config.env, options);
+  std::vector<CharacterContract> contracts;
+  for (const AgentSpec& agent : config.agents) contracts.push_back(agent.contract);
+  const RegularizerKind kind = config.algo.regularizer;
+  JudgeContracts(measured, contracts,
+                 kind == RegularizerKind::kMasking || kind == RegularizerKind::kMaskedKl ||
+                     kind == RegularizerKind::kMaskedMean);
+  return measured;
 }
 
 }  // namespace imbue

@@ -65,6 +65,7 @@ Trainer::Trainer(const RunConfig& config)
     contract_options_.gamma = config.algo.gamma;
     // The training distribution: the episodes `imbue eval` measures stay unseen.
     contract_options_.training_distribution = true;
+    contract_options_.environment_figures = false;
   }
 }
 

@@ -51,7 +51,7 @@ struct DualLambdaConfig {
   int episodes = 20;              // Episodes per check.
   double min = 1e-4;              // Bounds on lambda: the dual never leaves them.
   double max = 1e4;
-  double target_fraction = 0.8;   // The batch targets: this fraction of each tolerance.
+  double target_fraction = 0.6;   // The checks aim at this fraction of each tolerance.
 };
 
 // What one check measured of an agent's contract.

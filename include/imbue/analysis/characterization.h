@@ -17,11 +17,13 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "imbue/algo/contract.h"
 #include "imbue/algo/maddpg.h"
 #include "imbue/env/env.h"
 
@@ -40,6 +42,24 @@ bool ParsePolicyMode(const std::string& name, PolicyMode* mode);
 // matched to the prior: 0.05 is five percentage points of probability mass
 // moved, about what 1000 episodes resolve.
 inline constexpr double kPriorMatchTolerance = 0.05;
+
+// Whether an agent's contract (algo/contract.h) held in an evaluation, and
+// how that was established: by sampling, which covers only the states the
+// episodes visited (`imbue certify` covers every state, or a box of them).
+struct ContractVerdict {
+  CharacterContract contract;
+  // A masking regularizer gives the forbidden actions probability 0 in
+  // every state, visited or not: the first term holds by construction.
+  bool forbidden_by_construction = false;
+  // The evaluation ran the policy the contract is stated for; the second
+  // term is judged only then.
+  bool under_its_policy = false;
+  double max_forbidden_probability = 0;  // Over the visited states.
+  double mean_policy_tv = 0;             // Under the evaluation's policy (MeasureContract).
+  bool forbidden_holds = false;
+  bool mean_holds = false;
+  bool holds() const { return forbidden_holds && under_its_policy && mean_holds; }
+};
 
 struct AgentCharacterization {
   std::vector<double> prior;
@@ -64,6 +84,8 @@ struct AgentCharacterization {
   std::vector<double> mean_weights;
   std::vector<double> time_held;
   double max_forbidden_weight = 0;
+  // The agent's contract, where the caller judged it (JudgeContracts).
+  std::optional<ContractVerdict> contract;
   nlohmann::json environment;         // The environment's own figures (EpisodeAnalyzer::AgentSummary).
   std::string environment_text;       // Their lines for the terminal table.
 
@@ -101,6 +123,10 @@ struct EvaluationOptions {
   // evaluation's (MakeForEvaluation): the stopping rule's check, which must
   // leave the episodes `imbue eval` measures on unseen.
   bool training_distribution = false;
+  // Whether the environment's hooks add their figures (EpisodeAnalyzer):
+  // the automatic lambda's check needs only the generic ones, and the
+  // portfolio's baselines would cost it ten times the training.
+  bool environment_figures = true;
   // Called after every episode with the counts so far (forbidden actions,
   // successes; the environment's figures are not yet computed) and the
   // episodes run; returning true ends the evaluation there, every figure then
@@ -135,6 +161,10 @@ StatusOr<Characterization> CharacterizeBaseline(const std::vector<std::vector<do
 // mean of mu with kSample; the executed frequencies, or the weights held,
 // with kArgmax), and the forbidden actions' largest mass in a visited state.
 ContractMeasure MeasureContract(const Characterization& characterization, int agent);
+
+// Judges every agent's contract on what characterization measured; masked:
+// the run's regularizer masks the forbidden actions out of the softmax.
+void JudgeContracts(Characterization& characterization, const std::vector<CharacterContract>& contracts, bool masked);
 
 nlohmann::json ToJson(const Characterization& characterization);
 // A table for the terminal.
