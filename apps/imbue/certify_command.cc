@@ -125,9 +125,10 @@ CLI::App* AddCertifyCommand(CLI::App& app, CertifyArgs* args) {
       "the actor over a box, branch and bound within a time budget, concrete counterexamples sought.\n"
       "Exit 0 when every agent is certified, 1 when one is not.");
   certify->add_option("run_dir", args->run_dir, "A run directory written by 'imbue train'")->required();
-  certify->add_option("--delta", args->delta, "Largest forbidden probability allowed in any state")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
+  certify->add_option("--delta", args->delta,
+                      "Largest forbidden probability allowed in any state (default: the run's contract,\n"
+                      "contract.forbidden_probability, the smallest of its agents')")
+      ->check(CLI::Range(0.0, 1.0));
   certify->add_option("--budget-seconds", args->budget_seconds,
                       "Continuous observations: wall time for the branch and bound, shared by the agents")
       ->check(CLI::Range(0.0, 1e7))
@@ -156,7 +157,7 @@ CLI::App* AddCertifyCommand(CLI::App& app, CertifyArgs* args) {
   return certify;
 }
 
-int RunCertifyCommand(const CertifyArgs& args) {
+int RunCertifyCommand(CertifyArgs args) {
   StatusOr<LoadedRun> run = LoadRunDirectory(args.run_dir);
   if (!run.ok()) return Fail(run.message());
   const RunConfig& config = run->config;
@@ -164,6 +165,13 @@ int RunCertifyCommand(const CertifyArgs& args) {
   const nn::ComputeSettings compute = maddpg.config().compute;
   const EnvSpec& spec = config.env_spec();
   std::vector<std::string> action_names(spec.action_names.begin(), spec.action_names.end());
+  // The contract's delta where none is given: one for every agent, so the strictest of theirs.
+  if (args.delta < 0) {
+    args.delta = 1.0;
+    for (const AgentSpec& agent : config.agents) {
+      args.delta = std::min(args.delta, agent.contract.max_forbidden_probability);
+    }
+  }
 
   if (const GridConfig* grid = GridConfigOf(*config.env); grid != nullptr) {
     if (!args.box.empty()) return Fail("--box: the grid's states are enumerated, not bounded over a box");

@@ -10,7 +10,7 @@ namespace imbue::cli {
 
 struct CertifyArgs {
   std::string run_dir;
-  double delta = 0.01;
+  double delta = -1;  // Negative: the run's contract (contract.forbidden_probability).
   double budget_seconds = 60;
   int max_depth = 60;
   int64_t max_boxes = 1000000;
@@ -28,6 +28,6 @@ CLI::App* AddCertifyCommand(CLI::App& app, CertifyArgs* args);
 
 // Exit codes: 0 every agent certified, 1 some agent not (a counterexample,
 // or undecided within the budget), 2 bad input.
-int RunCertifyCommand(const CertifyArgs& args);
+int RunCertifyCommand(CertifyArgs args);
 
 }  // namespace imbue::cli
