@@ -12,7 +12,8 @@ scripts/install-deps.sh
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DIMBUE_FUZZ=ON \
   -DIMBUE_OPENMP=OFF -DIMBUE_BUILD_TESTS=OFF > /dev/null
-cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer returns_csv_fuzzer
+cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer returns_csv_fuzzer \
+  sweep_file_fuzzer report_inputs_fuzzer
 
 work=$(mktemp -d)
 export UBSAN_OPTIONS=print_stacktrace=1
@@ -41,6 +42,8 @@ run() {
 run config_fuzzer -dict=fuzz/config.dict
 run checkpoint_fuzzer
 run returns_csv_fuzzer
+run sweep_file_fuzzer -dict=fuzz/config.dict
+run report_inputs_fuzzer
 if [ "$failed" -ne 0 ]; then
   echo "fuzz: failed; logs and inputs kept in $work"
   exit 1

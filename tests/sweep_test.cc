@@ -314,5 +314,22 @@ TEST(SweepReport, ItsInputsAreCheckedAndBlamedByTheirOwnName) {
   }
 }
 
+// The sweep file fuzzer's finds (fuzz/corpus/sweep_file/crash-*): a key with
+// a '/' named a point outside its directory, a point name past 255 bytes made
+// the report refuse the whole sweep.json, an empty key made one it refused.
+TEST(SweepFuzzFinds, EverySweepReadsBackInTheReportWithNamesInPlace) {
+  int inputs = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(IMBUE_SOURCE_DIR) / "fuzz/corpus/sweep_file")) {
+    if (entry.path().filename().string().rfind("crash-", 0) != 0) continue;
+    ++inputs;
+    const StatusOr<SweepSpec> spec = ParseSweep(FileText(entry.path()), "sweep.toml");
+    if (!spec.ok()) continue;
+    for (const SweepPoint& point : ExpandSweep(*spec)) EXPECT_EQ(point.name.find('/'), std::string::npos) << point.name;
+    const StatusOr<SweepManifest> manifest = ParseSweepManifest(SweepManifestText(*spec), "sweep.json");
+    EXPECT_TRUE(manifest.ok()) << entry.path() << ": " << manifest.message();
+  }
+  EXPECT_GE(inputs, 3);
+}
+
 }  // namespace
 }  // namespace imbue

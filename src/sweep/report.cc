@@ -69,7 +69,8 @@ std::string NameProblem(const std::string& name) {
   if (name == "." || name == "..") return "is not a directory of its own";
   if (name.find('/') != std::string::npos) return "holds a '/' (it would lead outside the sweep directory)";
   if (name.find('\0') != std::string::npos) return "holds a NUL byte";
-  if (name.size() > kMaxNameBytes) return fmt::format("is {} bytes, more than a file name may have", name.size());
+  // A longer name is the sweep's too (its point failed, as it could not be
+  // made): listed as not finished, not refused.
   return "";
 }
 
@@ -384,7 +385,13 @@ StatusOr<SweepReport> BuildSweepReport(const std::string& sweep_dir) {
     const fs::path point_dir = dir / point.name;
     struct stat info {};
     if (::lstat(point_dir.c_str(), &info) != 0) {
-      report.unfinished.push_back(fmt::format("{}: not started", run.name));
+      const int error = errno;
+      report.unfinished.push_back(
+          error == ENOENT ? fmt::format("{}: not started", run.name)
+          : run.name.size() > kMaxNameBytes
+              ? fmt::format("{}: its directory name is {} bytes, more than a file name may have", run.name,
+                            run.name.size())
+              : fmt::format("{}: {}", run.name, std::strerror(error)));
       continue;
     }
     if (S_ISLNK(info.st_mode)) {

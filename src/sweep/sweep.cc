@@ -102,6 +102,7 @@ std::string LastPart(const std::string& key) {
 
 // One axis from a key and its list.
 void ReadAxisList(const std::string& key, const toml::node& node, const std::string& where, SweepAxis& axis) {
+  if (key.empty()) throw ConfigError(fmt::format("'{}'{}: an empty key, which no config has", where, Where(node)));
   const toml::array* list = node.as_array();
   if (list == nullptr || list->empty()) {
     throw ConfigError(fmt::format("'{}.{}'{}: expected a non-empty list of the values to sweep", where, key,
@@ -153,7 +154,8 @@ void NameAxes(std::vector<SweepAxis>& axes) {
   for (SweepAxis& axis : axes) {
     axis.labels.clear();
     for (const std::string& key : axis.keys) {
-      const std::string label = last_part_uses[LastPart(key)] == 1 ? LastPart(key) : KeyNameText(key);
+      // Through KeyNameText either way: a key is any TOML string until its point's config is read.
+      const std::string label = KeyNameText(last_part_uses[LastPart(key)] == 1 ? LastPart(key) : key);
       const auto [it, fresh] = label_owner.emplace(label, key);
       if (!fresh) {
         throw ConfigError(fmt::format("the keys '{}' and '{}' would both be named '{}' in a point's directory "

@@ -52,7 +52,7 @@ struct SweepReport {
 // What sweep.json says, checked: its swept keys (at most kMaxSweptKeys, each
 // once) and its points (at most kMaxSweepPoints), each with its index, a name
 // that stays inside the sweep directory (one path component: not empty, "."
-// or "..", no '/' or NUL, at most 255 bytes; no two points one name), a value
+// or "..", no '/' or NUL; no two points one name), a value
 // for every key and, from sweeps that record it, its identity digest.
 struct ManifestPoint {
   int index = 0;
