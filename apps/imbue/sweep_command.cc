@@ -335,31 +335,34 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
   PointRunOptions options;
   options.should_stop = should_stop;
   options.rerun_changed = args.rerun_changed;
+  // Rank 0 checks the points already there and writes sweep.json; every
+  // rank learns the outcome, so that a refusal ends the whole job.
+  int setup = 0;
   if (rank == 0) {
     // Before sweep.json claims this sweep's settings: every point already in
-    // the directory must hold a run of them (or be run again, --rerun-changed).
+    // the directory must hold a run of them (or be run again, rerun_changed).
     int changed = 0;
     std::string first_change;
-    if (!args.rerun_changed) {
-      for (int64_t i = 0; i < spec.points; ++i) {
-        const SweepPoint point = SweepPointAt(spec, i);
-        if (args.index >= 0 && i != args.index) continue;
-        if (ReadPointState(out, point) == PointState::kNew) continue;
-        const StatusOr<PointIdentity> identity = ResolvePointIdentity(spec, point);
-        const Status same = identity.ok() ? CheckPointIdentity(out, point, *identity) : identity.status();
-        if (!same.ok() && changed++ == 0) first_change = same.message();
-      }
+    for (int64_t i = 0; i < spec.points && !args.rerun_changed; ++i) {
+      if (args.index >= 0 && i != args.index) continue;
+      const SweepPoint point = SweepPointAt(spec, i);
+      if (ReadPointState(out, point) == PointState::kNew) continue;
+      const StatusOr<PointIdentity> identity = ResolvePointIdentity(spec, point);
+      const Status same = identity.ok() ? CheckPointIdentity(out, point, *identity) : identity.status();
+      if (!same.ok() && changed++ == 0) first_change = same.message();
     }
     if (changed > 0) {
-      return finish(Fail(fmt::format("{}: {}{}; nothing was run", out, first_change,
-                                     changed > 1 ? fmt::format(" ({} more such points)", changed - 1) : "")));
+      setup = Fail(fmt::format("{}: {}{}; nothing was run", out, first_change,
+                               changed > 1 ? fmt::format(" ({} more such points)", changed - 1) : ""));
+    } else if (const Status manifest = WriteSweepManifest(spec, out); !manifest.ok()) {
+      setup = Fail(manifest.message());
     }
-    const Status manifest = WriteSweepManifest(spec, out);
-    if (!manifest.ok()) return finish(Fail(manifest.message()));
   }
 #ifdef IMBUE_WITH_MPI
-  if (under_mpi) MPI_Barrier(MPI_COMM_WORLD);  // The sweep directory exists for every rank.
+  // Also the barrier: no rank goes on before rank 0 has made the sweep directory.
+  if (under_mpi) MPI_Bcast(&setup, 1, MPI_INT, 0, MPI_COMM_WORLD);
 #endif
+  if (setup != 0) return finish(setup);
 
   if (args.index >= 0) {
     // One point: a Slurm array task's ($SLURM_ARRAY_TASK_ID).
