@@ -383,6 +383,17 @@ Status WritePointRecord(const fs::path& dir, const SweepPoint& point, const Poin
   return WriteFileAtomically((dir / "point.json").string(), text);
 }
 
+// A point's identity from its config, parsed once: CheckSweepPoints has it at hand.
+PointIdentity IdentityOf(const SweepSpec& spec, const RunConfig& config) {
+  PointIdentity identity;
+  identity.config_toml = RunConfigToToml(config);
+  identity.eval_episodes = spec.eval_episodes;
+  identity.eval_seed = spec.eval_seed;
+  identity.digest = HashBytes(fmt::format("{}\n# sweep evaluation: {} episodes, seed {}\n", identity.config_toml,
+                                          identity.eval_episodes, identity.eval_seed));
+  return identity;
+}
+
 }  // namespace
 
 std::string ValueNameText(std::string_view toml_text) {
@@ -481,15 +492,14 @@ Status CheckSweepPoints(SweepSpec& spec) {
     const StatusOr<RunConfig> config = SweepPointConfig(spec, point);
     if (!config.ok()) return Status::Error(fmt::format("{}: point {}: {}", spec.path, point.name, config.message()));
     spec.threads_per_run = std::max(spec.threads_per_run, ThreadsPerRun(*config));
-    const StatusOr<PointIdentity> identity = ResolvePointIdentity(spec, point);
-    if (!identity.ok()) return Status::Error(fmt::format("{}: point {}: {}", spec.path, point.name, identity.message()));
-    spec.digests[static_cast<size_t>(index)] = identity->digest;
-    const auto [it, fresh] = first_of_digest.emplace(identity->digest, index);
+    const PointIdentity identity = IdentityOf(spec, *config);
+    spec.digests[static_cast<size_t>(index)] = identity.digest;
+    const auto [it, fresh] = first_of_digest.emplace(identity.digest, index);
     if (fresh) continue;
     // A digest met twice: compared in full, as a digest may (very rarely) be shared.
     const SweepPoint other = SweepPointAt(spec, it->second);
     const StatusOr<PointIdentity> other_identity = ResolvePointIdentity(spec, other);
-    if (other_identity.ok() && other_identity->config_toml == identity->config_toml) {
+    if (other_identity.ok() && other_identity->config_toml == identity.config_toml) {
       return Status::Error(fmt::format(
           "{}: points {} ({}) and {} ({}) are the same run: their configs are identical (a value written two ways, "
           "as 1 and 1.0, or a key another swept key overrides); each point must be a run of its own",
@@ -534,16 +544,11 @@ StatusOr<RunConfig> SweepPointConfig(const SweepSpec& spec, const SweepPoint& po
 
 std::string DigestText(uint64_t digest) { return fmt::format("{:016x}", digest); }
 
+
 StatusOr<PointIdentity> ResolvePointIdentity(const SweepSpec& spec, const SweepPoint& point) {
   const StatusOr<RunConfig> config = SweepPointConfig(spec, point);
   if (!config.ok()) return config.status();
-  PointIdentity identity;
-  identity.config_toml = RunConfigToToml(*config);
-  identity.eval_episodes = spec.eval_episodes;
-  identity.eval_seed = spec.eval_seed;
-  identity.digest = HashBytes(fmt::format("{}\n# sweep evaluation: {} episodes, seed {}\n", identity.config_toml,
-                                          identity.eval_episodes, identity.eval_seed));
-  return identity;
+  return IdentityOf(spec, *config);
 }
 
 Status CheckPointIdentity(const std::string& sweep_dir, const SweepPoint& point, const PointIdentity& identity) {
