@@ -127,6 +127,10 @@ include(cmake/install.cmake)
 if(IMBUE_PYTHON)
   include(python/bindings.cmake)
 endif()
+# `pip install .` (pyproject.toml): scikit-build-core sets SKBUILD.
+if(SKBUILD)
+  include(python/wheel.cmake)
+endif()
 
 if(IMBUE_BUILD_TESTS)
   enable_testing()

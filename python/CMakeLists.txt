@@ -61,3 +61,10 @@ if(TARGET imbue_python)
   set_property(TEST python_interop_spread_v3 APPEND PROPERTY ENVIRONMENT IMBUE_SPREAD_REFERENCE=v3)
   set_property(TEST python_interop_spread_v2 APPEND PROPERTY ENVIRONMENT IMBUE_SPREAD_REFERENCE=v2)
 endif()
+
+# `pip install .` (pyproject.toml) into a fresh venv, then import imbue and the venv's own imbue
+# command (train, eval, plot). It builds the whole module once, with all cores; skipped (77) where
+# PyPI cannot be reached. `ctest -L pip` runs it alone; CI runs it with the rest (about 3.5 min).
+add_test(NAME python_pip_install
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/pip_install_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(python_pip_install PROPERTIES LABELS "python;long;pip" TIMEOUT 1800 SKIP_RETURN_CODE 77)
