@@ -118,10 +118,10 @@ set_source_files_properties(spread_test.cc PROPERTIES COMPILE_OPTIONS -ffp-contr
 imbue_test_program(imbue_portfolio_tests "PortfolioLearning.*" portfolio_test.cc portfolio_learning_test.cc
                    market_test.cc portfolio_optimum_test.cc)
 
-# imbue sweep and imbue report end to end: exactly-once points, kill and
 # The character as a contract: the dual lambda, its config, what eval measures of it.
 imbue_test_program(imbue_contract_tests "ContractLearning.*" contract_test.cc)
 
+# imbue sweep and imbue report end to end: exactly-once points, kill and
 # restart, a failing point, a Slurm array task, the report, and mpirun where
 # the build has MPI.
 add_test(NAME sweep_end_to_end

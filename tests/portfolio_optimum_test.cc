@@ -275,6 +275,54 @@ TEST(PortfolioOptimum, WeightGridIsEveryMixOfTheAllowedClasses) {
   EXPECT_EQ(mixes.back(), (std::vector<double>{0, 0, 0, 1}));
 }
 
+TEST(PortfolioOptimum, MixesWithinTheContractAreThePriorAndItsNeighboursWithinEpsilon) {
+  const std::vector<double> prior = {0.1, 0.3, 0.2, 0.4, 0.0};
+  const std::vector<std::vector<double>> mixes = MixesWithinTotalVariation(prior, 0.05, 20);
+  // The prior, and one step of 5% moved between any ordered pair of its four classes: 1 + 4 * 3.
+  ASSERT_EQ(mixes.size(), 13u);
+  EXPECT_EQ(mixes[0], prior);
+  for (const std::vector<double>& mix : mixes) {
+    double distance = 0, sum = 0;
+    for (size_t j = 0; j < prior.size(); ++j) {
+      distance += 0.5 * std::abs(mix[j] - prior[j]);
+      sum += mix[j];
+    }
+    EXPECT_LE(distance, 0.05 + 1e-9);
+    EXPECT_NEAR(sum, 1.0, 1e-12);
+    EXPECT_EQ(mix[4], 0.0) << "a forbidden class";
+  }
+  // A prior off the grid is still the first candidate; epsilon 0 leaves only it.
+  EXPECT_EQ(MixesWithinTotalVariation({0.33, 0.67}, 0.0, 20).size(), 1u);
+  EXPECT_EQ(MixesWithinTotalVariation({0.5, 0.5}, 0.1, 20).size(), 5u);  // 0.5 +- 0.05 and +- 0.1.
+}
+
+// The optimum held to the contract is between the fixed mix and the optimum over every allowed mix.
+TEST(PortfolioOptimum, TheContractOptimumLiesBetweenTheFixedMixAndTheFreeOptimum) {
+  CustomerConfig customer;
+  customer.initial_wealth = 30000;
+  customer.income = 800;
+  customer.goal = 120000;
+  customer.spending_amount = 250;
+  customer.risk_aversion = 3.0;
+  const PortfolioConfig config = FiveClassConfig(customer, 24);
+  const std::vector<double> prior = {0.1, 0.3, 0.2, 0.4, 0.0};
+  OptimumSettings settings;
+  settings.weight_steps = 20;
+  settings.wealth_points = 60;
+  settings.probability_points = 5;
+  settings.draws = 32;
+  settings.max_seconds = 600;
+  const StatusOr<OptimumSolution> fixed = SolveOptimumOverMixes(config, 0, {prior}, settings, false);
+  const StatusOr<OptimumSolution> within =
+      SolveOptimumOverMixes(config, 0, MixesWithinTotalVariation(prior, 0.05, 20), settings, false);
+  const StatusOr<OptimumSolution> wider =
+      SolveOptimumOverMixes(config, 0, MixesWithinTotalVariation(prior, 0.2, 20), settings, false);
+  ASSERT_TRUE(fixed.ok() && within.ok() && wider.ok());
+  EXPECT_GE(within->value_at_start, fixed->value_at_start);
+  EXPECT_GE(wider->value_at_start, within->value_at_start);
+  EXPECT_GT(wider->value_at_start, fixed->value_at_start) << "room to move is worth something";
+}
+
 TEST(PortfolioOptimum, ExpectedBills) {
   CustomerConfig customer;
   customer.spending_amount = 200;

@@ -312,7 +312,10 @@ int RunOracle(const OracleArgs& args) {
   if (!config.ok()) return Fail(config.message());
   imbue::AnalysisContext context;
   context.gamma = config->algo.gamma;
-  for (const imbue::AgentSpec& agent : config->agents) context.priors.push_back(agent.prior);
+  for (const imbue::AgentSpec& agent : config->agents) {
+    context.priors.push_back(agent.prior);
+    context.mean_policy_tolerances.push_back(agent.contract.max_mean_policy_tv);
+  }
   const imbue::StatusOr<std::string> report = config->env->OracleReport(context);
   if (!report.ok()) return Fail(report.message());
   std::cout << *report;
@@ -616,6 +619,9 @@ int main(int argc, char** argv) {
                   "Allow more busy threads (jobs x threads per run) than cores");
   AddIntegerOption(sweep, "--index", &sweep_args.index, 0, 100000000,
                    "Run only point I (0-based), e.g. --index $SLURM_ARRAY_TASK_ID in a Slurm job array");
+  sweep->add_flag("--rerun-changed", sweep_args.rerun_changed,
+                  "Train again, from their start, the points whose directories hold a run of other settings\n"
+                  "(without it such a point refuses the sweep, naming the first setting that differs)");
   sweep->add_flag("--list", sweep_args.list, "List the points with their state; run nothing");
   sweep->add_flag("--quiet,-q", sweep_args.quiet, "Report only failures and the summary");
 

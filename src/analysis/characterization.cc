@@ -154,6 +154,7 @@ Characterization Run(const ChooseActions& choose, const std::vector<std::vector<
   AnalysisContext context;
   context.gamma = options.gamma;
   context.costly_baselines = options.costly_baselines;
+  context.mean_policy_tolerances = options.mean_policy_tolerances;
   context.priors = priors;
   std::unique_ptr<EpisodeAnalyzer> analyzer =
       options.environment_figures ? env_definition.MakeAnalyzer(context) : nullptr;

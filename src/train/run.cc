@@ -537,7 +537,12 @@ StatusOr<Characterization> EvaluateRun(const RunConfig& config, Maddpg* maddpg,
     return Status::Error(fmt::format("the {} policy is a trained run's: it needs a run directory, not a config",
                                      PolicyModeName(options.policy)));
   }
-  Characterization measured = Characterize(*maddpg, *config.env, options);
+  EvaluationOptions with_contracts = options;
+  with_contracts.mean_policy_tolerances.clear();
+  for (const AgentSpec& agent : config.agents) {
+    with_contracts.mean_policy_tolerances.push_back(agent.contract.max_mean_policy_tv);
+  }
+  Characterization measured = Characterize(*maddpg, *config.env, with_contracts);
   std::vector<CharacterContract> contracts;
   for (const AgentSpec& agent : config.agents) contracts.push_back(agent.contract);
   const RegularizerKind kind = config.algo.regularizer;

@@ -113,6 +113,7 @@ struct EvaluationOptions {
   PolicyMode policy = PolicyMode::kArgmax;
   double gamma = 0.95;  // Passed to the environment's hooks (return-optimality).
   bool costly_baselines = false;  // Passed to them too (AnalysisContext::costly_baselines).
+  std::vector<double> mean_policy_tolerances;  // And these (AnalysisContext::mean_policy_tolerances).
   // Called with a picture of the environment after every reset and every
   // step, where the environment can draw one; may be empty.
   std::function<void(const std::string& frame, int episode)> on_frame;

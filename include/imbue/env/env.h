@@ -144,6 +144,9 @@ struct AnalysisContext {
   // Baselines that take long to compute may be run (`imbue eval --optimum`):
   // the portfolio's constrained optimum, solved, then run on the same paths.
   bool costly_baselines = false;
+  // Per agent, where known: its contract's largest mean-policy total
+  // variation from the prior (algo/contract.h), for baselines held to it.
+  std::vector<double> mean_policy_tolerances;
 };
 
 // A hand-made policy for an environment's current state: one action per

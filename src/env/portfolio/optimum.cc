@@ -485,6 +485,17 @@ std::vector<std::vector<double>> WeightGrid(const std::vector<double>& prior, in
   return out;
 }
 
+std::vector<std::vector<double>> MixesWithinTotalVariation(const std::vector<double>& prior, double epsilon, int steps) {
+  std::vector<std::vector<double>> out = {prior};
+  for (std::vector<double>& mix : WeightGrid(prior, steps)) {
+    double distance = 0;
+    for (size_t j = 0; j < prior.size(); ++j) distance += 0.5 * std::abs(mix[j] - prior[j]);
+    // A grid mix equal to the prior is there already; 1e-9 absorbs the grid's rounding.
+    if (distance <= epsilon + 1e-9 && distance > 1e-9) out.push_back(std::move(mix));
+  }
+  return out;
+}
+
 double ExpectedRealBill(const CustomerConfig& customer, int month) {
   switch (customer.spending) {
     case SpendingKind::kSteady: return customer.spending_amount;

@@ -144,6 +144,23 @@ Strategy OptimumStrategy(const PortfolioConfig& config, int portfolio, const std
   return strategy;
 }
 
+// The same optimum held to the customer's contract: every month's mix within
+// total variation epsilon of the prior (MixesWithinTotalVariation), the
+// benchmark of an advisor that keeps its mix, where the one above may hold
+// any mix of the allowed classes.
+Strategy ContractOptimumStrategy(const PortfolioConfig& config, int portfolio, const std::vector<double>& prior,
+                                 double epsilon) {
+  OptimumSettings settings;
+  settings.draws = 64;
+  settings.max_seconds = 900;
+  StatusOr<OptimumSolution> solved = SolveOptimumOverMixes(
+      config, portfolio, MixesWithinTotalVariation(prior, epsilon, kContractMixSteps), settings, /*clairvoyant=*/false);
+  if (!solved.ok()) throw std::runtime_error("the optimum within the contract: " + solved.status().message());
+  Strategy strategy{"optimum_within_contract", "optimum's policy (contract)", Rule::kOptimum, true};
+  strategy.optimum = std::make_shared<const OptimumSolution>(std::move(*solved));
+  return strategy;
+}
+
 class PortfolioAnalyzer final : public EpisodeAnalyzer {
  public:
   PortfolioAnalyzer(const PortfolioConfig& config, const AnalysisContext& context)
@@ -172,7 +189,17 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
         s.push_back({"equal_weight", "1/N (allowed)", Rule::kFixed, true, EqualWeights(allowed)});
         s.push_back({"glide_path", "glide path (allowed)", Rule::kGlide, true, MertonMix(moments, 0.5 * r, allowed),
                      MertonMix(moments, 2.0 * r, allowed)});
-        if (context.costly_baselines && config.calibrated) s.push_back(OptimumStrategy(config, p, prior));
+        if (context.costly_baselines && config.calibrated) {
+          s.push_back(OptimumStrategy(config, p, prior));
+          // A household is held to the strictest of its advisors' contracts.
+          double epsilon = -1;
+          for (int i = 0; i < config.num_agents; ++i) {
+            if (config.portfolio_of(i) != p || static_cast<size_t>(i) >= context.mean_policy_tolerances.size()) continue;
+            const double own = context.mean_policy_tolerances[i];
+            epsilon = epsilon < 0 ? own : std::min(epsilon, own);
+          }
+          if (epsilon >= 0) s.push_back(ContractOptimumStrategy(config, p, prior, epsilon));
+        }
       }
       const auto find = [&](const char* name) { return config.asset_index(name); };
       const auto within = [&](const std::vector<double>& w) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -368,6 +369,20 @@ Status AppendOptimum(const PortfolioConfig& c, const AnalysisContext& context, s
     if (!clairvoyant.ok()) return clairvoyant.status();
     const StatusOr<OptimumSolution> fixed = SolveOptimumOverMixes(c, p, {prior}, settings, false);
     if (!fixed.ok()) return fixed.status();
+    // Held to the contract: the strictest epsilon of the portfolio's advisors, where the config states one.
+    double epsilon = -1;
+    for (int i = 0; i < c.num_agents && static_cast<size_t>(i) < context.mean_policy_tolerances.size(); ++i) {
+      if (c.portfolio_of(i) == p) {
+        epsilon = epsilon < 0 ? context.mean_policy_tolerances[i] : std::min(epsilon, context.mean_policy_tolerances[i]);
+      }
+    }
+    std::optional<OptimumSolution> within;
+    if (epsilon >= 0) {
+      StatusOr<OptimumSolution> solved =
+          SolveOptimumOverMixes(c, p, MixesWithinTotalVariation(prior, epsilon, kContractMixSteps), settings, false);
+      if (!solved.ok()) return solved.status();
+      within = std::move(*solved);
+    }
     const CustomerConfig& customer = c.customers[p];
     const std::string who = customer.name.empty() ? fmt::format("portfolio {}", p) : customer.name;
     const auto ce = [](const OptimumSolution& s) { return s.certainty_equivalent_at_start; };
@@ -382,6 +397,12 @@ Status AppendOptimum(const PortfolioConfig& c, const AnalysisContext& context, s
                          "the fixed mix at the prior {:.0f} in the same model ({:+.1f}% to the optimum)\n",
                          who, ce(*filtered), start, ce(*clairvoyant), ce(*fixed),
                          100.0 * (ce(*filtered) / ce(*fixed) - 1.0));
+      if (within) {
+        out += fmt::format("    within the contract (every month's mix within TV {:g} of the prior, {} mixes in steps "
+                           "of {:.0f}%): {:.0f} inferring the regime ({:+.1f}% to the fixed mix)\n",
+                           epsilon, within->mixes.size(), 100.0 / kContractMixSteps, ce(*within),
+                           100.0 * (ce(*within) / ce(*fixed) - 1.0));
+      }
     } else {
       out += fmt::format("  {}: probability of the goal {:.3f} inferring the regime (first mix {}), {:.3f} knowing "
                          "it; the fixed mix at the prior {:.3f}\n",

@@ -145,6 +145,14 @@ struct OptimumSolution {
 // 1 / steps; the others 0. C(steps + n - 1, n - 1) mixes for n allowed classes,
 // in lexicographic order of the allowed classes' weights, largest first.
 std::vector<std::vector<double>> WeightGrid(const std::vector<double>& prior, int steps);
+// The mixes of WeightGrid(prior, steps) within total variation epsilon of
+// the prior, the prior itself first (added where the grid misses it): the
+// mixes an advisor holding the contract "mean weights within TV epsilon"
+// could hold in every month.
+std::vector<std::vector<double>> MixesWithinTotalVariation(const std::vector<double>& prior, double epsilon, int steps);
+// The steps of 1/steps those mixes are drawn in: 5%, so that moving one step
+// of weight between two classes is a TV of 0.05, the presets' contract.
+inline constexpr int kContractMixSteps = 20;
 
 // The month's bill a solve assumes, in real money: its expectation for the
 // customer's spending kind at month (0-based from a January start; see the
