@@ -54,6 +54,46 @@ TEST(ReadFile, ReadsAPipeAndAFileWhoseSizeTheKernelGivesAsZero) {
   EXPECT_EQ(*read, bytes);
 }
 
+// Issue 33, class 4: a run directory received from someone else cannot make
+// imbue truncate a file elsewhere, and the lock holds while its file is deleted.
+TEST(RunDirectoryLock, RefusesALockFileThatIsASymbolicLinkOrNotARegularFileAndTouchesNothing) {
+  TempDir dir;
+  const std::string victim = dir / "victim.txt";
+  std::ofstream(victim) << "precious";
+  const std::string run = dir / "run";
+  ASSERT_TRUE(std::filesystem::create_directory(run));
+  std::filesystem::create_symlink(victim, run + "/lock");
+  StatusOr<std::unique_ptr<RunDirectoryLock>> lock = RunDirectoryLock::Acquire(run);
+  ASSERT_FALSE(lock.ok());
+  EXPECT_NE(lock.message().find("symbolic link"), std::string::npos) << lock.message();
+  std::ifstream in(victim);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(text, "precious");
+
+  const std::string fifo_run = dir / "fifo-run";
+  ASSERT_TRUE(std::filesystem::create_directory(fifo_run));
+  ASSERT_EQ(::mkfifo((fifo_run + "/lock").c_str(), 0600), 0);
+  lock = RunDirectoryLock::Acquire(fifo_run);  // Returns at once: the open does not block.
+  ASSERT_FALSE(lock.ok());
+  EXPECT_NE(lock.message().find("not a regular file"), std::string::npos) << lock.message();
+}
+
+TEST(RunDirectoryLock, DeletingTheLockFileLetsNoSecondWriterIn) {
+  TempDir dir;
+  const std::string run = dir / "run";
+  ASSERT_TRUE(std::filesystem::create_directory(run));
+  StatusOr<std::unique_ptr<RunDirectoryLock>> first = RunDirectoryLock::Acquire(run);
+  ASSERT_TRUE(first.ok()) << first.message();
+  ASSERT_TRUE(std::filesystem::remove(run + "/lock"));
+  // flock is per open file description: a second Acquire in this process
+  // conflicts exactly as another process's would.
+  const StatusOr<std::unique_ptr<RunDirectoryLock>> second = RunDirectoryLock::Acquire(run);
+  ASSERT_FALSE(second.ok());
+  EXPECT_NE(second.message().find("in use by another imbue process"), std::string::npos) << second.message();
+  first->reset();
+  EXPECT_TRUE(RunDirectoryLock::Acquire(run).ok()) << "released with its holder";
+}
+
 TEST(ReadFile, NamesTheFileItCannotRead) {
   TempDir dir;
   const StatusOr<std::string> missing = ReadFile(dir / "absent.toml");

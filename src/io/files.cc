@@ -32,13 +32,55 @@ void RemoveStaleTemporaryFiles(const std::string& dir, const std::vector<std::st
 
 StatusOr<std::unique_ptr<RunDirectoryLock>> RunDirectoryLock::Acquire(const std::string& dir) {
   const std::string path = (std::filesystem::path(dir) / "lock").string();
-  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) return Status::Error(fmt::format("{}: cannot open the lock file: {}", path, std::strerror(errno)));
+  // The directory itself is locked too: deleting the lock file while a run
+  // holds it then lets no second writer in, which a lock on the file alone did.
+  const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir_fd < 0) return Status::Error(fmt::format("{}: cannot open the run directory: {}", dir, std::strerror(errno)));
+  const auto in_use = [&] {
+    // The holder's pid, read without following a link or blocking on a FIFO.
+    std::string pid;
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC);
+    struct stat info {};
+    if (fd >= 0 && ::fstat(fd, &info) == 0 && S_ISREG(info.st_mode)) {
+      char holder[32] = {};
+      const ssize_t n = ::pread(fd, holder, sizeof(holder) - 1, 0);
+      if (n > 0) pid = std::string(holder, static_cast<size_t>(n));
+    }
+    if (fd >= 0) ::close(fd);
+    return Status::Error(fmt::format("{}: in use by another imbue process ({}; lock file {}): one process writes a "
+                                     "run directory at a time; wait for it to end, or choose another --out",
+                                     dir, pid.empty() ? "pid not yet written" : "pid " + pid, path));
+  };
+  if (::flock(dir_fd, LOCK_EX | LOCK_NB) != 0) {
+    const int error = errno;
+    ::close(dir_fd);
+    if (error == EWOULDBLOCK) return in_use();
+    return Status::Error(fmt::format("{}: cannot lock: {}", dir, std::strerror(error)));
+  }
+  // Never through a symbolic link, never anything but a regular file: a run
+  // directory received from someone else must not make imbue truncate a file
+  // elsewhere, nor hang on a FIFO.
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    const int error = errno;
+    ::close(dir_fd);
+    return Status::Error(error == ELOOP ? fmt::format("{}: is a symbolic link; a run's lock file must be a regular file "
+                                                      "of the run directory (remove it)",
+                                                      path)
+                                        : fmt::format("{}: cannot open the lock file: {}", path, std::strerror(error)));
+  }
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    ::close(fd);
+    ::close(dir_fd);
+    return Status::Error(fmt::format("{}: is not a regular file; a run's lock file must be one (remove it)", path));
+  }
   if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
     const int error = errno;
     char holder[32] = {};
     const ssize_t n = ::pread(fd, holder, sizeof(holder) - 1, 0);
     ::close(fd);
+    ::close(dir_fd);
     if (error != EWOULDBLOCK) {
       return Status::Error(fmt::format("{}: cannot lock: {}", path, std::strerror(error)));
     }
@@ -51,9 +93,10 @@ StatusOr<std::unique_ptr<RunDirectoryLock>> RunDirectoryLock::Acquire(const std:
   if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
     const Status failed = Status::Error(fmt::format("{}: cannot write the lock file: {}", path, std::strerror(errno)));
     ::close(fd);
+    ::close(dir_fd);
     return failed;
   }
-  return std::unique_ptr<RunDirectoryLock>(new RunDirectoryLock(fd));
+  return std::unique_ptr<RunDirectoryLock>(new RunDirectoryLock(fd, dir_fd));
 }
 
 RunDirectoryLock::~RunDirectoryLock() {
@@ -62,6 +105,7 @@ RunDirectoryLock::~RunDirectoryLock() {
     // Nothing to do: a stale pid in a lock nobody holds is harmless.
   }
   ::close(fd_);
+  ::close(dir_fd_);
 }
 
 StatusOr<std::unique_ptr<AtomicFileWriter>> AtomicFileWriter::Create(const std::string& path) {

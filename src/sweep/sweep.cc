@@ -558,7 +558,7 @@ Status CheckPointIdentity(const std::string& sweep_dir, const SweepPoint& point,
   auto changed = [&](const std::string& difference) {
     return Status::Error(fmt::format(
         "point {} ({}) holds a run of other settings: {}; its results would be reported as this sweep's. Remove "
-        "{} to run it under this sweep, or give this sweep another --out",
+        "{} or pass --rerun-changed to run it under this sweep, or give this sweep another --out",
         point.index, point.name, difference, dir.string()));
   };
   if (state == PointState::kFinished) {

@@ -64,8 +64,9 @@ class RunDirectoryLock {
   RunDirectoryLock& operator=(const RunDirectoryLock&) = delete;
 
  private:
-  explicit RunDirectoryLock(int fd) : fd_(fd) {}
-  int fd_;
+  RunDirectoryLock(int fd, int dir_fd) : fd_(fd), dir_fd_(dir_fd) {}
+  int fd_;      // RUN_DIR/lock, locked, holding the pid.
+  int dir_fd_;  // RUN_DIR, locked.
 };
 
 // A whole file, or a Status naming the file.
