@@ -1,6 +1,7 @@
 // The imbue binary end to end: bad inputs exit 2 and write nothing; a short
 // train then eval produce the documented files and consistent JSON.
 
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -10,6 +11,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -513,6 +515,39 @@ TEST_F(CliTrained, EvalIsRepeatableForASeed) {
   for (const char* part : {"mean mu", "mean return", "mean mu vs prior", "success rate"}) {
     EXPECT_NE(text.out.find(part), std::string::npos) << part << " in\n" << text.out;
   }
+}
+
+// Issue 33, class 5: an output never destroys the run it reads, never
+// replaces a device, and a write that fails is an error.
+TEST_F(CliTrained, EvalRefusesTheRunsOwnFilesAsOutputsAndStreamsToDevices) {
+  const std::string checkpoint = ReadAll(fs::path(run_dir_) / "checkpoint.bin");
+  const std::string config = ReadAll(fs::path(run_dir_) / "config.toml");
+  for (const auto& [option, file] : {std::pair{"--trajectories", "checkpoint.bin"}, std::pair{"--json-out", "config.toml"},
+                                     std::pair{"--json-out", "metrics.csv"}, std::pair{"--trajectories", "lock"}}) {
+    SCOPED_TRACE(std::string(option) + " " + file);
+    const CliResult r = RunCli({"eval", run_dir_, "--episodes", "3", option, (fs::path(run_dir_) / file).string()}, *dir_);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find(std::string("the run's own ") + file), std::string::npos) << r.err;
+  }
+  EXPECT_EQ(ReadAll(fs::path(run_dir_) / "checkpoint.bin"), checkpoint);
+  EXPECT_EQ(ReadAll(fs::path(run_dir_) / "config.toml"), config);
+
+  const CliResult full = RunCli({"eval", run_dir_, "--episodes", "3", "--no-save", "--json-out", "/dev/full"}, *dir_);
+  EXPECT_NE(full.exit_code, 0) << "a write onto a full device succeeded";
+  EXPECT_NE(full.err.find("/dev/full"), std::string::npos) << full.err;
+
+  // A FIFO is written as a stream and stays a FIFO (before, a regular file was renamed over it).
+  const std::string fifo = *dir_ / "out.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::string received;
+  std::thread reader([&] { received = ReadAll(fifo); });
+  const CliResult streamed = RunCli({"eval", run_dir_, "--episodes", "3", "--no-save", "--json-out", fifo}, *dir_);
+  reader.join();
+  EXPECT_EQ(streamed.exit_code, 0) << streamed.err;
+  EXPECT_NE(received.find("\"agents\""), std::string::npos) << received;
+  struct stat info {};
+  ASSERT_EQ(::stat(fifo.c_str(), &info), 0);
+  EXPECT_TRUE(S_ISFIFO(info.st_mode));
 }
 
 TEST_F(CliTrained, CorruptedCheckpointIsRejected) {

@@ -262,9 +262,28 @@ int RunEval(const EvalArgs& args) {
       !args.trajectories.empty() ? args.trajectories : save ? (run_dir / "trajectories.jsonl").string() : "";
   const std::string json_out = !args.json_out.empty() ? args.json_out : save ? (run_dir / "evaluation.json").string() : "";
 
+  // An output must never destroy the run it reads: its checkpoint, config,
+  // metrics, summary or lock (issue 33). evaluation.json and
+  // trajectories.jsonl are what eval writes there.
+  if (!baseline) {
+    for (const auto& [option, path] : {std::pair{"--trajectories", trajectories_path}, std::pair{"--json-out", json_out}}) {
+      if (path.empty() || path == "-") continue;
+      std::error_code error;
+      const std::filesystem::path target = std::filesystem::weakly_canonical(path, error);
+      for (const char* own : {"checkpoint.bin", "config.toml", "metrics.csv", "summary.json", "lock"}) {
+        std::error_code own_error;
+        const std::filesystem::path file = std::filesystem::weakly_canonical(run_dir / own, own_error);
+        if (!error && !own_error && target == file) {
+          return Fail(fmt::format("{} {}: is the run's own {}; eval would overwrite what it evaluates (write to "
+                                  "another file)",
+                                  option, path, own));
+        }
+      }
+    }
+  }
   std::ofstream trajectories;
   if (!trajectories_path.empty()) {
-    trajectories.open(trajectories_path, std::ios::trunc);
+    trajectories.open(trajectories_path == "-" ? "/dev/stdout" : trajectories_path, std::ios::trunc);
     if (!trajectories) return Fail(fmt::format("{}: cannot open for writing", trajectories_path));
   }
   imbue::EvaluationOptions options;
@@ -290,7 +309,7 @@ int RunEval(const EvalArgs& args) {
     if (!trajectories) return Fail(fmt::format("{}: write failed", trajectories_path));
   }
   if (!json_out.empty()) {
-    const imbue::Status written = imbue::WriteFileAtomically(json_out, imbue::ToJson(result).dump(2) + "\n");
+    const imbue::Status written = imbue::WriteOutputFile(json_out, imbue::ToJson(result).dump(2) + "\n");
     if (!written.ok()) return Fail(written.message());
   }
   if (args.json) {

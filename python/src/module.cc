@@ -7,6 +7,7 @@
 #include <cmath>
 #include <optional>
 #include <cstring>
+#include <limits>
 #include <exception>
 #include <memory>
 #include <mutex>
@@ -74,6 +75,19 @@ IntArray IntActions(const py::handle& actions) {
   if (kind != 'i' && kind != 'u') {
     throw py::type_error(fmt::format("actions: expected integers, got an array of dtype {}",
                                      std::string(py::str(array.dtype()))));
+  }
+  // Checked at 64 bits before the cast to C ints, which would wrap: 2**32 + 2
+  // must be refused, not executed as action 2. (A uint64 above 2**63 reads
+  // as negative here, and is refused as well.)
+  using WideArray = py::array_t<int64_t, py::array::c_style | py::array::forcecast>;
+  const WideArray wide = WideArray::ensure(array);
+  const int64_t* values = wide.data();
+  for (py::ssize_t k = 0; k < wide.size(); ++k) {
+    if (values[k] < 0 || values[k] > std::numeric_limits<int>::max()) {
+      throw py::value_error(fmt::format("actions[{}] = {}: not an action (actions are 0 to the number of actions - 1)",
+                                        k, kind == 'u' ? std::to_string(static_cast<uint64_t>(values[k]))
+                                                       : std::to_string(values[k])));
+    }
   }
   return IntArray::ensure(array);
 }

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 
@@ -106,6 +107,36 @@ RunDirectoryLock::~RunDirectoryLock() {
   }
   ::close(fd_);
   ::close(dir_fd_);
+}
+
+Status WriteOutputFile(const std::string& path, std::string_view contents) {
+  if (path == "-") {
+    std::fwrite(contents.data(), 1, contents.size(), stdout);
+    if (std::fflush(stdout) != 0 || std::ferror(stdout)) {
+      return Status::Error(fmt::format("standard output: write failed: {}", std::strerror(errno)));
+    }
+    return OkStatus();
+  }
+  struct stat info {};
+  if (::stat(path.c_str(), &info) == 0 && !S_ISREG(info.st_mode)) {
+    if (S_ISDIR(info.st_mode)) return Status::Error(fmt::format("{}: is a directory, not a file to write", path));
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
+    if (fd < 0) return Status::Error(fmt::format("{}: cannot open for writing: {}", path, std::strerror(errno)));
+    size_t written = 0;
+    while (written < contents.size()) {
+      const ssize_t n = ::write(fd, contents.data() + written, contents.size() - written);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const int error = errno;
+        ::close(fd);
+        return Status::Error(fmt::format("{}: write failed: {}", path, std::strerror(error)));
+      }
+      written += static_cast<size_t>(n);
+    }
+    if (::close(fd) != 0) return Status::Error(fmt::format("{}: write failed: {}", path, std::strerror(errno)));
+    return OkStatus();
+  }
+  return WriteFileAtomically(path, contents);
 }
 
 StatusOr<std::unique_ptr<AtomicFileWriter>> AtomicFileWriter::Create(const std::string& path) {

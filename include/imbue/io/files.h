@@ -15,6 +15,12 @@ namespace imbue {
 // On failure the Status names the file; no temporary file is left behind.
 Status WriteFileAtomically(const std::string& path, std::string_view contents);
 
+// A command's output file: "-" is stdout; an existing path that is not a
+// regular file (a device, a FIFO) is written as a stream, never renamed
+// over; anything else atomically. Every write is checked: a full device is
+// an error naming the path, never a silent success.
+Status WriteOutputFile(const std::string& path, std::string_view contents);
+
 // WriteFileAtomically for contents written piece by piece, too large to be
 // held whole: Append as they come, then Commit. Until Commit succeeds the
 // target keeps its old contents; destroyed uncommitted, the temporary goes.

@@ -187,6 +187,23 @@ def test_vector_env_copies_step_like_single_envs(config_path):
         venv.step(np.zeros(3, dtype=np.int32))
 
 
+def test_integers_of_any_width_are_refused_out_of_range_never_wrapped(config_path):
+    # Issue 33, class 11: 2**32 + 2 was cast to a C int and executed as action 2.
+    env = imbue.make_env(config=config_path("paper-single.toml"))
+    env.reset(seed=1)
+    before = env.arrays.observations.copy()
+    for wide in (np.array([2**32 + 2], dtype=np.int64), np.array([2**63 + 2], dtype=np.uint64),
+                 np.array([-2**32 + 1], dtype=np.int64)):
+        with pytest.raises(ValueError, match=r"actions\[0\] = .*not an action"):
+            env.arrays.step(wide)
+    np.testing.assert_array_equal(before, env.arrays.observations)
+    env.arrays.step(np.array([1], dtype=np.int64))  # in range at 64 bits: fine
+    venv = imbue.VectorEnv(num_envs=2, config=config_path("paper-dual.toml"))
+    venv.reset(seed=2)
+    with pytest.raises(ValueError, match=r"actions\[3\] = 4294967297"):
+        venv.step(np.array([[1, 1], [1, 2**32 + 1]], dtype=np.int64))
+
+
 def test_array_interfaces_refuse_what_they_would_misread(config_path):
     env = imbue.make_env(config=config_path("paper-single.toml"))
     env.reset(seed=1)
