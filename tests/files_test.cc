@@ -37,21 +37,29 @@ TEST(ReadFile, ReturnsEveryByteOfARegularFile) {
   }
 }
 
-TEST(ReadFile, ReadsAPipeAndAFileWhoseSizeTheKernelGivesAsZero) {
+TEST(ReadFile, ReadsAFileWhoseSizeTheKernelGivesAsZeroAndRefusesPipesAndDevicesAtOnce) {
   // /proc reports a size of 0 for files that hold text.
   const StatusOr<std::string> status = ReadFile("/proc/self/status");
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_NE(status->find("Name:"), std::string::npos);
 
+  // Issue 33, class 6: a FIFO with no writer hung the reader; /dev/zero was
+  // read until memory ran out. Both are refused at once, naming the file.
   TempDir dir;
   const std::string fifo = dir / "fifo";
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
-  const std::string bytes = RandomBytes(300'000, 7);  // More than a pipe holds: read while written.
-  std::thread writer([&] { std::ofstream(fifo, std::ios::binary) << bytes; });
-  const StatusOr<std::string> read = ReadFile(fifo);
-  writer.join();
-  ASSERT_TRUE(read.ok()) << read.message();
-  EXPECT_EQ(*read, bytes);
+  const StatusOr<std::string> from_fifo = ReadFile(fifo);
+  ASSERT_FALSE(from_fifo.ok());
+  EXPECT_NE(from_fifo.message().find(fifo + ": is a FIFO"), std::string::npos) << from_fifo.message();
+  const StatusOr<std::string> zero = ReadFile("/dev/zero");
+  ASSERT_FALSE(zero.ok());
+  EXPECT_NE(zero.message().find("/dev/zero: is a character device"), std::string::npos) << zero.message();
+  // And a regular file above the reader's cap is refused by its size.
+  const std::string big = dir / "big.toml";
+  std::ofstream(big, std::ios::binary) << std::string(2048, 'x');
+  const StatusOr<std::string> capped = ReadFile(big, 1024);
+  ASSERT_FALSE(capped.ok());
+  EXPECT_NE(capped.message().find("2048 bytes"), std::string::npos) << capped.message();
 }
 
 // Issue 33, class 4: a run directory received from someone else cannot make

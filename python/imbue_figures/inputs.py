@@ -8,6 +8,8 @@ evaluation.json and summary.json is read by run_files, on top of these checks.
 import csv
 import json
 import math
+import os
+import stat
 
 import numpy as np
 
@@ -160,14 +162,39 @@ def parse_json(text, where, line_from_error=False):
         raise InputError(f"{where}: JSON too large to read into memory") from None
 
 
+# The most any file the figures read may hold: a million episodes' trajectories fit well within it.
+MAX_INPUT_BYTES = 4 << 30
+
+
 def read_text(path, what):
+    """A regular file's text (the rule every imbue reader follows: a FIFO or a device is refused at once, never
+    read, and so is a file larger than MAX_INPUT_BYTES)."""
     try:
-        with open(path, encoding="utf-8") as f:
-            return f.read()
+        # O_NONBLOCK: opening a FIFO with no writer returns instead of hanging.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise InputError(f"{path}: missing ({what})") from None
+    except OSError as error:
+        raise InputError(f"{path}: cannot read: {error}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else "a character device"
+                    if stat.S_ISCHR(info.st_mode) else "a directory" if stat.S_ISDIR(info.st_mode)
+                    else "not a regular file")
+            raise InputError(f"{path}: is {kind}; the figures read only regular files ({what})")
+        if info.st_size > MAX_INPUT_BYTES:
+            raise InputError(f"{path}: {info.st_size} bytes, more than the {MAX_INPUT_BYTES >> 20} MiB a figure's "
+                             f"input may hold")
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, encoding="utf-8", closefd=True) as f:
+            fd = None
+            return f.read()
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(f"{path}: cannot read: {error}") from None
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 

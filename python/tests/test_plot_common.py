@@ -236,6 +236,15 @@ class ActionNamesTest(TempDirTestCase):
         agent["contract"].update(holds=False, mean_holds=None, forbidden_established="sampled (the visited states only)")
         self.assertTrue(common.characterization_title(0, agent).endswith("sampled): not judged (another policy)"))
 
+    def test_a_fifo_or_a_device_is_refused_at_once_never_read(self):
+        from imbue_figures.inputs import InputError, read_text
+        fifo = os.path.join(self.temp, "metrics.csv")
+        os.mkfifo(fifo)
+        with self.assertRaisesRegex(InputError, "is a FIFO"):
+            read_text(fifo, "a run's metrics")  # returns at once: no writer is waited for
+        with self.assertRaisesRegex(InputError, "/dev/zero: is a character device"):
+            read_text("/dev/zero", "a run's metrics")
+
     def test_a_contract_of_the_wrong_shape_is_refused_naming_it(self):
         from imbue_figures import run_files
         from imbue_figures.inputs import InputError

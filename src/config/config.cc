@@ -598,7 +598,7 @@ StatusOr<RunConfig> LoadRunConfig(const std::string& path, const std::vector<Con
     return Status::Error(fmt::format(
         "{}: is a directory, not a config file (to continue the run it holds: 'imbue train --resume {}')", path, path));
   }
-  const StatusOr<std::string> text = ReadFile(path);
+  const StatusOr<std::string> text = ReadFile(path, kMaxConfigBytes);
   if (!text.ok()) return text.status();
   return ParseRunConfig(*text, path, overrides);
 }

@@ -208,18 +208,36 @@ Status WriteFileAtomically(const std::string& path, std::string_view contents) {
   return (*file)->Commit();
 }
 
-StatusOr<std::string> ReadFile(const std::string& path) {
+StatusOr<std::string> ReadFile(const std::string& path, uint64_t max_bytes) {
   // A directory opens, and reads as an error or as empty: say what it is.
   if (std::filesystem::is_directory(path)) return Status::Error(fmt::format("{}: is a directory, not a file", path));
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: opening a FIFO with no writer returns at once instead of hanging.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
   if (fd < 0) return Status::Error(fmt::format("{}: cannot open: {}", path, std::strerror(errno)));
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    ::close(fd);
+    const char* what = S_ISFIFO(info.st_mode)  ? "a FIFO (named pipe)"
+                       : S_ISCHR(info.st_mode) ? "a character device"
+                       : S_ISBLK(info.st_mode) ? "a block device"
+                       : S_ISSOCK(info.st_mode) ? "a socket"
+                                                : "not a regular file";
+    return Status::Error(fmt::format("{}: is {}; imbue reads only regular files (copy it to one first)", path, what));
+  }
+  if (static_cast<uint64_t>(info.st_size) > max_bytes) {
+    ::close(fd);
+    return Status::Error(fmt::format("{}: {} bytes, more than the {} MiB this file may hold", path,
+                                     static_cast<uint64_t>(info.st_size), max_bytes >> 20));
+  }
+  // Back to blocking reads: a regular file never blocks, and EAGAIN must not end a read early.
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
   // Read into a string of the file's size: one allocation and no copy. (A
   // stream into an ostringstream doubled its buffer and then copied it out:
   // about three times a 40 MB checkpoint at the peak.) What a file gains
-  // while it is read, or a pipe's contents, is appended after.
-  struct stat info {};
+  // while it is read (or a /proc file, whose size reads as 0) is appended
+  // after, up to max_bytes.
   std::string contents;
-  if (::fstat(fd, &info) == 0 && S_ISREG(info.st_mode)) contents.resize(static_cast<size_t>(info.st_size));
+  contents.resize(static_cast<size_t>(info.st_size));
   size_t size = 0;
   char spill[1 << 16];
   while (true) {
@@ -238,6 +256,11 @@ StatusOr<std::string> ReadFile(const std::string& path) {
     } else {
       contents.append(spill, static_cast<size_t>(got));
       size = contents.size();
+    }
+    if (size > max_bytes) {
+      ::close(fd);
+      return Status::Error(fmt::format("{}: grew past the {} MiB this file may hold while it was read", path,
+                                       max_bytes >> 20));
     }
   }
   ::close(fd);

@@ -280,7 +280,7 @@ StatusOr<TrainOutcome> TrainToLockedDirectory(const RunConfig& config, const std
     }
     const fs::path config_path = dir / "config.toml";
     if (fs::exists(config_path)) {
-      const StatusOr<std::string> existing = ReadFile(config_path.string());
+      const StatusOr<std::string> existing = ReadFile(config_path.string(), kMaxConfigBytes);
       if (!existing.ok() || *existing != config_toml) return AlreadyHoldsARun(run_dir, "config.toml");
     }
   }
@@ -348,7 +348,7 @@ StatusOr<RunConfig> LoadRunDirectoryConfig(const std::string& run_dir) {
   if (!fs::exists(config_path)) {
     return Status::Error(fmt::format("{}: no config.toml: not a run directory written by 'imbue train'", run_dir));
   }
-  StatusOr<std::string> text = ReadFile(config_path);
+  StatusOr<std::string> text = ReadFile(config_path, kMaxConfigBytes);
   if (!text.ok()) return text.status();
   return ParseRunConfig(*text, config_path, DefaultsOfEarlierBinaries(*text));
 }

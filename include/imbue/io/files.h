@@ -76,6 +76,12 @@ class RunDirectoryLock {
 };
 
 // A whole file, or a Status naming the file.
-StatusOr<std::string> ReadFile(const std::string& path);
+// The one rule for every reader (issue 33): a regular file (a FIFO, a
+// device or a socket is refused at once, never read: one hung, /dev/zero was
+// read until memory ran out), opened without blocking, at most max_bytes,
+// and every message naming the file.
+inline constexpr uint64_t kMaxReadBytes = uint64_t{64} << 30;    // A checkpoint of a very wide run.
+inline constexpr uint64_t kMaxConfigBytes = uint64_t{16} << 20;  // A config, a sweep file, a run's JSON.
+StatusOr<std::string> ReadFile(const std::string& path, uint64_t max_bytes = kMaxReadBytes);
 
 }  // namespace imbue
