@@ -160,20 +160,33 @@ TEST(PortfolioOptimum, MatchesBruteForceOnATinyTree) {
   }
 }
 
-TEST(PortfolioOptimum, BeatsEveryConstantMix) {
+// A cautious customer over two years, and a prior over four of the five classes.
+PortfolioConfig CautiousTwoYears() {
   CustomerConfig customer;
   customer.initial_wealth = 30000;
   customer.income = 800;
   customer.goal = 120000;
   customer.spending_amount = 250;
   customer.risk_aversion = 3.0;
-  const PortfolioConfig config = FiveClassConfig(customer, 24);
-  const std::vector<double> prior = {0.1, 0.3, 0.2, 0.4, 0.0};
+  return FiveClassConfig(customer, 24);
+}
+const std::vector<double> kCautiousPrior = {0.1, 0.3, 0.2, 0.4, 0.0};
+
+// A coarse solve: seconds, not minutes.
+OptimumSettings CoarseSettings(int weight_steps) {
   OptimumSettings settings;
-  settings.weight_steps = 4;
+  settings.weight_steps = weight_steps;
   settings.wealth_points = 60;
   settings.probability_points = 5;
   settings.draws = 32;
+  settings.max_seconds = 600;
+  return settings;
+}
+
+TEST(PortfolioOptimum, BeatsEveryConstantMix) {
+  const PortfolioConfig config = CautiousTwoYears();
+  const std::vector<double>& prior = kCautiousPrior;
+  const OptimumSettings settings = CoarseSettings(4);
   StatusOr<OptimumSolution> optimum = SolveOptimum(config, 0, prior, settings, false);
   ASSERT_TRUE(optimum.ok()) << optimum.message();
   ASSERT_EQ(optimum->mixes.size(), 35u);  // C(4 + 3, 3).
@@ -298,20 +311,9 @@ TEST(PortfolioOptimum, MixesWithinTheContractAreThePriorAndItsNeighboursWithinEp
 
 // The optimum held to the contract is between the fixed mix and the optimum over every allowed mix.
 TEST(PortfolioOptimum, TheContractOptimumLiesBetweenTheFixedMixAndTheFreeOptimum) {
-  CustomerConfig customer;
-  customer.initial_wealth = 30000;
-  customer.income = 800;
-  customer.goal = 120000;
-  customer.spending_amount = 250;
-  customer.risk_aversion = 3.0;
-  const PortfolioConfig config = FiveClassConfig(customer, 24);
-  const std::vector<double> prior = {0.1, 0.3, 0.2, 0.4, 0.0};
-  OptimumSettings settings;
-  settings.weight_steps = 20;
-  settings.wealth_points = 60;
-  settings.probability_points = 5;
-  settings.draws = 32;
-  settings.max_seconds = 600;
+  const PortfolioConfig config = CautiousTwoYears();
+  const std::vector<double>& prior = kCautiousPrior;
+  const OptimumSettings settings = CoarseSettings(20);
   const StatusOr<OptimumSolution> fixed = SolveOptimumOverMixes(config, 0, {prior}, settings, false);
   const StatusOr<OptimumSolution> within =
       SolveOptimumOverMixes(config, 0, MixesWithinTotalVariation(prior, 0.05, 20), settings, false);
