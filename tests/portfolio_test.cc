@@ -5,8 +5,8 @@
 // checkpoint round trips.
 
 #include <cmath>
-#include <filesystem>
 #include <cstdio>
+#include <filesystem>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -269,6 +269,17 @@ TEST(PortfolioReturnsTable, ReadsColumnsByNameInAnyOrderAndIgnoresOthers) {
   EXPECT_EQ(table->lines, (std::vector<int>{2, 5}));
 }
 
+// Issue 33, class 12: what spreadsheets write is read as they mean it. A
+// byte-order mark was part of the first column's name ("no column for asset
+// class \"cash\" (the header has: cash, ...)"), and +0.01 and 1e-400 were
+// "not a finite number".
+TEST(PortfolioReturnsTable, ReadsAByteOrderMarkAPlusSignAndAnUnderflowAsASpreadsheetMeansThem) {
+  const StatusOr<ReturnsTable> table =
+      ParseReturnsCsv("\xEF\xBB\xBF" "cash,bonds,equities,property,crypto\n+0.01,1e-400,-1e-400,0.02,+0\n", "b.csv", kFive);
+  ASSERT_TRUE(table.ok()) << table.message();
+  EXPECT_EQ(table->gross, (std::vector<double>{1.01, 1.0, 1.0, 1.02, 1.0}));
+}
+
 TEST(PortfolioReturnsTable, EveryDamageIsNamedWithTheFileLineAndColumn) {
   const auto error = [](const std::string& text) {
     const StatusOr<ReturnsTable> table = ParseReturnsCsv(text, "r.csv", kFive);
@@ -286,7 +297,9 @@ TEST(PortfolioReturnsTable, EveryDamageIsNamedWithTheFileLineAndColumn) {
             std::string::npos);
   EXPECT_NE(error("cash,bonds,equities,property,crypto\n0,0,12.5,0,0\n").find("decimal fractions"), std::string::npos);
   EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,1e999,0,0\n"),
-            "r.csv line 2, column \"equities\": \"1e999\" is not a finite number");
+            "r.csv line 2, column \"equities\": \"1e999\" is larger than a double can hold");
+  EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,+-0.01,0,0\n"),
+            "r.csv line 2, column \"equities\": \"+-0.01\" is not a finite number");
   EXPECT_EQ(error("cash,bonds,equities,property,crypto\n0,0,0.01x,0,0\n"),
             "r.csv line 2, column \"equities\": \"0.01x\" is not a finite number");
   EXPECT_EQ(error(""), "r.csv: empty: expected a header naming the asset classes");
@@ -301,6 +314,25 @@ std::string PortfolioConfigText(const std::string& env_extra, int agents = 1) {
   for (int i = 0; i < agents; ++i) text += "[[agents]]\nprior = [0.1, 0.3, 0.2, 0.4, 0.0]\n";
   text += "[train]\niterations = 2\nsteps_per_iteration = 16\n[algo]\nbatch_size = 8\nhidden_width = 8\n";
   return text;
+}
+
+// Issue 33, class 12: a relative returns_csv is read from the working
+// directory and kept absolute, so the run's config.toml names the same
+// table when eval or a resume starts from anywhere else.
+TEST(PortfolioReturnsTable, ARelativeTableIsKeptAbsoluteSoTheRunsConfigServesFromAnyDirectory) {
+  testing::TempDir dir;
+  WriteAll(dir / "returns.csv", Table(60));
+  const std::filesystem::path before = std::filesystem::current_path();
+  std::filesystem::current_path(std::string(dir / ""));
+  StatusOr<RunConfig> config =
+      ParseRunConfig(PortfolioConfigText("returns_csv = \"returns.csv\"\nblock_months = 6"), "c.toml");
+  std::filesystem::current_path(std::filesystem::temp_directory_path());
+  ASSERT_TRUE(config.ok()) << config.message();
+  const std::string stored = RunConfigToToml(*config);
+  EXPECT_NE(stored.find("returns_csv = \"" + (dir / "returns.csv") + "\""), std::string::npos) << stored;
+  const StatusOr<RunConfig> elsewhere = ParseRunConfig(stored, "run/config.toml");
+  std::filesystem::current_path(before);
+  EXPECT_TRUE(elsewhere.ok()) << elsewhere.message();
 }
 
 TEST(PortfolioReturnsTable, AConfigNamesTheFileAndTheKeyWhenTheTableCannotServe) {

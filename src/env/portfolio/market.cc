@@ -434,8 +434,24 @@ StatusOr<ReturnsTable> ParseReturnsCsv(std::string_view text, const std::string&
   // A field as a month's simple return or inflation: a finite decimal fraction in (-1, 10].
   const auto parse = [&source](std::string_view field, int line_number, const std::string& column,
                                double* value) -> Status {
-    const auto [end_ptr, error] = std::from_chars(field.data(), field.data() + field.size(), *value);
-    if (field.empty() || error != std::errc() || end_ptr != field.data() + field.size() || !std::isfinite(*value)) {
+    // A leading '+' is a number a spreadsheet writes; from_chars takes none.
+    const std::string_view digits = !field.empty() && field.front() == '+' ? field.substr(1) : field;
+    auto [end_ptr, error] = std::from_chars(digits.data(), digits.data() + digits.size(), *value);
+    const bool whole = end_ptr == digits.data() + digits.size();
+    if (error == std::errc::result_out_of_range && whole) {
+      // Well formed, beyond a double: a negative exponent is a return of 0
+      // for every purpose (1e-400); a positive one is named, not called "not a number".
+      const size_t exponent = digits.find_first_of("eE");
+      if (exponent != std::string_view::npos && exponent + 1 < digits.size() && digits[exponent + 1] == '-') {
+        *value = digits.front() == '-' ? -0.0 : 0.0;
+        error = std::errc();
+      } else {
+        return Status::Error(fmt::format("{} line {}, column \"{}\": \"{}\" is larger than a double can hold",
+                                         source, line_number, column, field));
+      }
+    }
+    if (digits.empty() || (field.size() > 1 && field[0] == '+' && (field[1] == '-' || field[1] == '+')) ||
+        error != std::errc() || !whole || !std::isfinite(*value)) {
       return Status::Error(fmt::format("{} line {}, column \"{}\": \"{}\" is not a finite number", source,
                                        line_number, column, field));
     }
@@ -452,6 +468,8 @@ StatusOr<ReturnsTable> ParseReturnsCsv(std::string_view text, const std::string&
   int line_number = 0;
   size_t position = 0;
   bool have_header = false;
+  // A UTF-8 byte-order mark, as spreadsheets save: not part of the first column's name.
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") position = 3;
   while (position < text.size()) {
     size_t end = text.find('\n', position);
     if (end == std::string_view::npos) end = text.size();

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <optional>
 
 #include <fmt/format.h>
@@ -237,6 +238,15 @@ PortfolioConfig ReadPortfolioConfig(TableReader& reader, int num_agents) {
   config.customers = ReadCustomers(reader, config);
 
   reader.String("returns_csv", &config.returns_csv);
+  if (!config.returns_csv.empty() && std::filesystem::path(config.returns_csv).is_relative()) {
+    // Relative to the working directory, as a shell reads it, and kept
+    // absolute from here on: the run's config.toml then names the same table
+    // wherever `imbue eval` or a resume is started (issue 33: a stored
+    // relative path failed from any other directory).
+    std::error_code error;
+    const std::filesystem::path absolute = std::filesystem::absolute(config.returns_csv, error);
+    if (!error) config.returns_csv = absolute.lexically_normal().string();
+  }
   reader.Int("block_months", &config.block_months, 1, kMaxPortfolioHorizon);
   reader.Real("evaluation_fraction", &config.evaluation_fraction, 0.0, 1.0, true, true);
   if (!config.returns_csv.empty()) {
