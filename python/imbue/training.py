@@ -8,10 +8,13 @@ Everything runs in imbue's C++ core with the GIL released; results are plain
 dicts and numpy arrays (pandas.DataFrame(run.metrics()) makes a table).
 """
 
+import contextlib
 import copy
 import csv
 import json
 import os
+import signal
+import threading
 import tomllib
 
 import numpy as np
@@ -56,6 +59,36 @@ def _progress(progress):
     if not callable(progress):
         raise TypeError("progress: expected True, False, None or a callable taking a progress dict")
     return progress
+
+
+@contextlib.contextmanager
+def _interrupts_at_iteration_ends(progress):
+    """Ctrl-C during training ends the run as the CLI's does: at the end of the iteration, checkpointed, then
+    KeyboardInterrupt. Python raises KeyboardInterrupt wherever the interpreter is when the signal comes, and
+    with a Python environment that is nearly always inside its step, whose exception then tore through the
+    trainer before any checkpoint (issue 33). So while training, SIGINT only records itself; the progress
+    callback imbue calls after each iteration says stop. Yields the progress callable to pass on."""
+    if threading.current_thread() is not threading.main_thread():
+        yield progress  # signal handlers belong to the main thread; elsewhere nothing changes
+        return
+    received = []
+
+    def record(signum, frame):
+        received.append(signum)
+
+    def checked(metrics):
+        if received:
+            return False
+        return True if progress is None else progress(metrics)
+
+    previous = signal.signal(signal.SIGINT, record)
+    try:
+        yield checked
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt("training interrupted: the run was checkpointed at the end of its iteration; "
+                                "imbue.resume(run_dir) continues it")
 
 
 def _env_factory(env):
@@ -138,8 +171,9 @@ def train(config=None, overrides=None, out=None, progress=True, overwrite=False,
             raise ValueError("train: give a config (a path or a dict), or env= to train on your own environment")
         text, source = _config_text(config)
     try:
-        outcome = _imbue.train(text, source, _overrides(overrides), "" if out is None else os.fspath(out),
-                               bool(overwrite), _progress(progress), factory, int(max_steps or 0))
+        with _interrupts_at_iteration_ends(_progress(progress)) as on_iteration:
+            outcome = _imbue.train(text, source, _overrides(overrides), "" if out is None else os.fspath(out),
+                                   bool(overwrite), on_iteration, factory, int(max_steps or 0))
     except _imbue.Error as error:
         if "already holds a run" in str(error):
             raise _imbue.Error(f"{error} (from Python: imbue.resume(run_dir) continues it, overwrite=True starts "
@@ -159,7 +193,8 @@ def resume(run_dir, progress=True, env=None, max_steps=None):
     if env is None and isinstance(run_dir, Run):
         env = run_dir._env
     path = os.fspath(run_dir.dir if isinstance(run_dir, Run) else run_dir)
-    outcome = _imbue.resume(path, _progress(progress), _env_factory(env), int(max_steps or 0))
+    with _interrupts_at_iteration_ends(_progress(progress)) as on_iteration:
+        outcome = _imbue.resume(path, on_iteration, _env_factory(env), int(max_steps or 0))
     return Run(outcome["run_dir"], outcome=outcome, env=env)
 
 

@@ -1,5 +1,8 @@
 """Training imbue's learner on a user's own Python environment."""
 
+import os
+import signal
+
 import numpy as np
 import pytest
 
@@ -79,6 +82,36 @@ class WrongSize(NumpyGridEnv):
     def reset(self, seed=None, options=None):
         observations, infos = super().reset(seed=seed, options=options)
         return {a: o[:3] for a, o in observations.items()}, infos
+
+
+class InterruptedOnce(NumpyGridEnv):
+    """Sends this process SIGINT from inside one step, as a user's Ctrl-C lands: nearly always in the env."""
+    steps = 0
+
+    def step(self, actions):
+        InterruptedOnce.steps += 1
+        if InterruptedOnce.steps == 300:
+            os.kill(os.getpid(), signal.SIGINT)
+        return super().step(actions)
+
+
+def test_ctrl_c_inside_a_python_env_step_ends_at_the_iteration_checkpointed_and_resumable(tmp_path, config_path):
+    # Issue 33, class 8: the KeyboardInterrupt escaped from env.step with no checkpoint (and with
+    # checkpoint_interval = 0 a resume started from iteration 0).
+    config = config_path("paper-single.toml")
+    settings = {"train.iterations": 12, "train.steps_per_iteration": 64, "train.checkpoint_interval": 0,
+                "algo.hidden_width": 16, "algo.batch_size": 32}
+    agents = [{"prior": [0.0, 0.6, 0.4]}]
+    make = lambda: InterruptedOnce.from_config(config, seed=3)  # noqa: E731
+    InterruptedOnce.steps = 0
+    with pytest.raises(KeyboardInterrupt, match="checkpointed"):
+        imbue.train(config, env=make, agents=agents, overrides=settings, out=tmp_path / "r", progress=False)
+    # Step 300 is in iteration 5 (64 steps each, plus the testing episodes'): it ended, and was saved.
+    resumed = imbue.resume(tmp_path / "r", progress=False, env=make)
+    assert resumed.outcome["resumed_from"] >= 1
+    assert resumed.outcome["iteration"] == 12
+    # The handler is the caller's again: a later SIGINT raises as Python's default does.
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_bad_environments_raise_python_exceptions_naming_the_problem(tmp_path, config_path):
