@@ -1,6 +1,7 @@
 #include "python_env.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 
@@ -92,6 +93,15 @@ class PythonEnv final : public MultiAgentEnv {
       }
       const py::handle key = agent_keys_[i];
       rewards_[i] = rewards.contains(key) ? rewards[key].cast<float>() : 0.0f;
+      // A NaN, an infinity or a value past float32's range (1e39 rounds to
+      // infinity) is the environment's fault: named here, not reported later
+      // as the learner diverging with advice to lower its learning rates.
+      if (!std::isfinite(rewards_[i])) {
+        throw std::invalid_argument(fmt::format(
+            "{}.step gave agent \"{}\" the reward {}, which is not a finite float32 (rewards must be finite and "
+            "within +-3.4e38)",
+            spec_.name, spec_.agents[i], py::str(rewards[key]).cast<std::string>()));
+      }
       if (terminations.contains(key) && py::bool_(terminations[key])) terminated_[i] = 1;
       if (truncations.contains(key) && py::bool_(truncations[key]) && !terminated_[i]) any_truncated = true;
     }
@@ -156,6 +166,14 @@ class PythonEnv final : public MultiAgentEnv {
         throw std::invalid_argument(fmt::format("{}: agent \"{}\"'s observation has {} values, its observation "
                                                 "space {}",
                                                 spec_.name, spec_.agents[i], values.size(), size));
+      }
+      for (int k = 0; k < size; ++k) {
+        if (!std::isfinite(values.data()[k])) {
+          throw std::invalid_argument(fmt::format(
+              "{}: agent \"{}\"'s observation[{}] is {}, not a finite float32 (observations must be finite and "
+              "within +-3.4e38)",
+              spec_.name, spec_.agents[i], k, values.data()[k]));
+        }
       }
       std::memcpy(observations_.data() + spec_.spec.observation_offset(static_cast<int>(i)), values.data(),
                   sizeof(float) * static_cast<size_t>(size));

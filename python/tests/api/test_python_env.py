@@ -84,6 +84,38 @@ class WrongSize(NumpyGridEnv):
         return {a: o[:3] for a, o in observations.items()}, infos
 
 
+class NonFinite(NumpyGridEnv):
+    """Step 3 returns bad_reward as agent 0's reward, or bad_observation in its observation."""
+    bad_reward = None
+    bad_observation = None
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = super().step(actions)
+        if self.step_count == 3:
+            agent = self.possible_agents[0]
+            if self.bad_reward is not None:
+                rewards[agent] = self.bad_reward
+            if self.bad_observation is not None:
+                observations[agent] = observations[agent].copy()
+                observations[agent][1] = self.bad_observation
+        return observations, rewards, terminations, truncations, infos
+
+
+def test_a_non_finite_reward_or_observation_is_named_as_the_environments_not_as_divergence(tmp_path, config_path):
+    # Issue 33, class 7: NaN, inf or 1e39 were reported as the learner diverging, with advice to lower its
+    # learning rates.
+    config = config_path("paper-single.toml")
+    prior = [{"prior": [0.0, 0.6, 0.4]}]
+    for k, (reward, observation, message) in enumerate([
+            (float("nan"), None, r"gave agent .* the reward nan, which is not a finite float32"),
+            (1e39, None, r"the reward 1e\+39, which is not a finite float32"),
+            (None, float("inf"), r"observation\[1\] is inf, not a finite float32")]):
+        NonFinite.bad_reward, NonFinite.bad_observation = reward, observation
+        with pytest.raises(ValueError, match=message):
+            imbue.train(config, env=NonFinite.from_config(config), agents=prior, out=tmp_path / f"r{k}",
+                        progress=False)
+
+
 class InterruptedOnce(NumpyGridEnv):
     """Sends this process SIGINT from inside one step, as a user's Ctrl-C lands: nearly always in the env."""
     steps = 0
