@@ -57,6 +57,11 @@ if wants 1; then
   code=$?
   [ "$code" -eq 2 ] && grep -q "eval.episodes is 5 there, 6 in this sweep" "$work/c2.err" ||
     fail "class 1: a changed [eval] was not refused (exit $code): $(cat "$work/c2.err")"
+  # --rerun-changed trains the changed points again under this sweep's settings, and the report follows.
+  "$imbue" sweep "$work/c.toml" --out "$work/c" --rerun-changed -q 2> "$work/c3.err" ||
+    fail "class 1: --rerun-changed failed: $(cat "$work/c3.err")"
+  "$imbue" sweep "$work/c.toml" --out "$work/c" -q 2> "$work/c4.err" ||
+    fail "class 1: after --rerun-changed the sweep still refuses: $(cat "$work/c4.err")"
 fi
 
 # 2. Values that differ only in spaces, accents or a repeat: one directory each, or refused naming both.
