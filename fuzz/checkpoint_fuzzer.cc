@@ -76,6 +76,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     return 0;
   }
   const std::string restored = Serialized(trainer, checkpoint);
+  // A format older than 6 holds no lambdas: every one was the config's,
+  // which is what the restored trainer holds and writes.
+  if (checkpoint.trainer.lambdas.empty()) {
+    for (const imbue::AgentSpec& agent : config.agents) checkpoint.trainer.lambdas.push_back(agent.lambda);
+  }
   const std::string parsed = imbue::SerializeCheckpoint(checkpoint);
   if (restored != parsed) {
     Fail("the restored state serializes differently from the parsed one: first difference at byte " +

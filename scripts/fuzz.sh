@@ -28,8 +28,10 @@ run() {
   "build-fuzz/fuzz/$name" -max_total_time="$seconds" -print_final_stats=1 -timeout=10 \
     -artifact_prefix="$work/$name/artifacts/" "$@" "$work/$name/corpus" "$corpus" > "$log" 2>&1 || rc=$?
   local executions done_line artifacts
-  executions=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log")
-  done_line=$(grep -o 'cov: [0-9]* ft: [0-9]* corp: [^ ]*' "$log" | tail -n 1)
+  # A fuzzer that dies on its seed corpus prints no stats: `|| true` keeps set -e from ending the script
+  # here in silence, so that its log is shown below.
+  executions=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" || true)
+  done_line=$(grep -o 'cov: [0-9]* ft: [0-9]* corp: [^ ]*' "$log" | tail -n 1 || true)
   artifacts=$(ls "$work/$name/artifacts")
   if [ "$rc" -ne 0 ] || [ -n "$artifacts" ] || grep -q 'runtime error:' "$log"; then
     tail -n 60 "$log"
