@@ -11,18 +11,6 @@
 namespace imbue {
 namespace {
 
-// The largest probability the batch's distributions mu [M, B] give the
-// actions the prior forbids, together, in any one state; 0 when it forbids none.
-double MaxForbiddenProbability(const Eigen::MatrixXf& mu, const Eigen::VectorXf& prior) {
-  float largest = 0;
-  for (Eigen::Index b = 0; b < mu.cols(); ++b) {
-    float mass = 0;
-    for (Eigen::Index j = 0; j < prior.size(); ++j) mass += prior(j) == 0.0f ? mu(j, b) : 0.0f;
-    largest = std::max(largest, mass);
-  }
-  return largest;
-}
-
 // The masking regularizer's mask: the actions the prior gives any probability.
 std::vector<uint8_t> AllowedActions(const std::vector<double>& prior) {
   std::vector<uint8_t> allowed(prior.size());
@@ -258,7 +246,6 @@ void Maddpg::UpdateAgent(int i, const ReplayBatch& batch, bool actor_forward_don
                 agent.prior, static_cast<float>(agent.spec.lambda), static_cast<float>(config_.kl_floor), w.loss,
                 actor_forward_done ? ActorForward::kReuseLast : ActorForward::kRun);
   stat.mean_action = agent.actor.output().rowwise().mean();
-  stat.max_forbidden_probability = MaxForbiddenProbability(agent.actor.output(), agent.prior);
   stat.actor_loss = actor_loss.total;
   stat.regularizer_loss = actor_loss.penalty;
   guard(std::isfinite(actor_loss.total), "actor loss");
@@ -356,11 +343,6 @@ void Maddpg::UpdateAgentSplit(int i, const ReplayBatch& batch, int parts, AgentU
   stat.mean_action = parts_[0].action_sum;
   for (int p = 1; p < parts; ++p) stat.mean_action += parts_[p].action_sum;
   stat.mean_action /= static_cast<float>(b);
-  stat.max_forbidden_probability = MaxForbiddenProbability(actor_of(0).output(), agent.prior);
-  for (int p = 1; p < parts; ++p) {
-    stat.max_forbidden_probability =
-        std::max(stat.max_forbidden_probability, MaxForbiddenProbability(actor_of(p).output(), agent.prior));
-  }
   stat.critic_loss = share(0) * parts_[0].critic_loss;
   for (int p = 1; p < parts; ++p) stat.critic_loss += share(p) * parts_[p].critic_loss;
   guard(std::isfinite(stat.critic_loss), "critic loss");

@@ -84,8 +84,6 @@ struct AgentUpdateStats {
   double actor_loss = 0;
   double regularizer_loss = 0;    // The penalty R before lambda.
   Eigen::VectorXf mean_action;    // Batch mean of mu_i(o_i) [M].
-  // The largest probability mu_i gives the actions its prior forbids, in any state of the batch.
-  double max_forbidden_probability = 0;
   double lambda = 0;              // The lambda_i this update used.
   // Set when a loss, a gradient or a parameter stopped being finite in this
   // update, naming it ("agent 0 critic gradient"); empty otherwise.
