@@ -96,7 +96,7 @@ TEST(ContractConfig, BadValuesAreRefusedNamingTheKey) {
   const std::string agent_word = LoadError("paper-single.toml", {{"agents[0].lambda", "\"max\""}});
   EXPECT_NE(agent_word.find("agents[0].lambda"), std::string::npos) << agent_word;
   // lambda weighs nothing under masking, and the entropy bonus ignores the prior.
-  for (const char* kind : {"masking", "entropy"}) {
+  for (const char* kind : {"masking", "entropy", "within_contract"}) {
     const std::string error =
         LoadError("paper-single.toml", {{"algo.lambda", "\"auto\""}, {"algo.regularizer", fmt::format("\"{}\"", kind)}});
     EXPECT_NE(error.find("algo.lambda"), std::string::npos) << error;
@@ -182,6 +182,35 @@ TEST(MeasureContract, TheForbiddenMassIsTheLargestOverVisitedStatesAndZeroUnderA
       EXPECT_GE(a.max_forbidden_probability, a.mean_forbidden_probability);
     }
   }
+}
+
+// "within_contract": the contract by construction. Each agent's actor is
+// confined to the ball of its own epsilon (or its smallest allowed prior
+// weight, where less) around its prior, so every visited state's policy, and
+// the mean of them under sampling, lie within it after any training at all;
+// a forbidden action is never taken.
+TEST(WithinContract, EveryStatesPolicyLiesInTheContractsBallAroundThePrior) {
+  const RunConfig config = Load("paper-dual.toml", {{"algo.regularizer", "\"within_contract\""},
+                                                    {"agents[0].prior", "[0.2, 0.5, 0.3]"},
+                                                    {"agents[1].prior", "[0.0, 0.97, 0.03]"},
+                                                    {"contract.mean_policy_tv", "0.08"},
+                                                    {"train.iterations", "40"}});
+  Trainer trainer(config);
+  EXPECT_NEAR(trainer.maddpg().agent(0).actor.output_ball_radius(), 0.08, 1e-7);
+  EXPECT_NEAR(trainer.maddpg().agent(1).actor.output_ball_radius(), 0.03, 1e-7);
+  for (int it = 0; it < config.train.iterations; ++it) ASSERT_TRUE(trainer.RunIteration().divergence.empty());
+  EvaluationOptions options;
+  options.episodes = 200;
+  options.seed = 12345;
+  options.policy = PolicyMode::kSample;
+  const Characterization measured = Characterize(trainer.maddpg(), *config.env, options);
+  ASSERT_EQ(measured.agents.size(), 2u);
+  EXPECT_LE(measured.agents[0].mean_policy_tv, 0.08 + 1e-6);
+  EXPECT_LE(measured.agents[1].mean_policy_tv, 0.03 + 1e-6);
+  EXPECT_EQ(measured.agents[1].forbidden_actions, 0);
+  EXPECT_EQ(measured.agents[1].max_forbidden_probability, 0.0);
+  // The actors moved: a policy that stayed at the prior would prove nothing.
+  EXPECT_GT(measured.agents[0].mean_policy_tv, 1e-3);
 }
 
 // A soft prior that forbids nothing, which the shipped per-state KL at a

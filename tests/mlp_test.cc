@@ -288,4 +288,64 @@ TEST(Mlp, MaskedSoftmaxOutputIsTheSoftmaxOverTheAllowedOutputs) {
   EXPECT_THROW(mlp.SetOutputMask({1, 1}), std::invalid_argument);
 }
 
+
+// The contract's ball (the "within_contract" regularizer): every column a
+// distribution within total variation `radius` of the center, exactly 0 where
+// masked, the center itself at z = 0, and gradients that match finite
+// differences through both softmaxes.
+TEST(Mlp, OutputBallStaysWithinItsRadiusAndMatchesFiniteDifferences) {
+  Rng rng(43);
+  MlpD mlp({3, 6, 2, 5, OutputActivation::kSoftmax}, rng);
+  const std::vector<double> center = {0.1, 0.3, 0.2, 0.4, 0.0};
+  mlp.SetOutputMask({1, 1, 1, 1, 0});
+  mlp.SetOutputBall(center, 0.05);
+  // Large inputs drive the logits far apart: the output reaches the ball's edge.
+  Md x = 40.0 * RandomMatrix(3, 64, 143);
+  const Md y = mlp.Forward(x);
+  double widest = 0;
+  for (int b = 0; b < y.cols(); ++b) {
+    EXPECT_NEAR(y.col(b).sum(), 1.0, 1e-12);
+    EXPECT_EQ(y(4, b), 0.0);
+    double tv = 0;
+    for (int j = 0; j < 5; ++j) {
+      EXPECT_GE(y(j, b), center[j] - 0.05 - 1e-12);
+      tv += 0.5 * std::abs(y(j, b) - center[j]);
+    }
+    EXPECT_LE(tv, 0.05 + 1e-12);
+    widest = std::max(widest, tv);
+  }
+  EXPECT_GT(widest, 0.04);  // The edge is reachable: the ball is not collapsed to its center.
+  // All weights 0: z = 0, and the output is the center.
+  MlpD zero = mlp;
+  zero.parameters().setZero();
+  const Md at_center = zero.Forward(x);
+  for (int j = 0; j < 5; ++j) EXPECT_NEAR(at_center(j, 0), center[j], 1e-15);
+
+  Md small = RandomMatrix(3, 5, 144);
+  const Md g = RandomMatrix(5, 5, 244);
+  auto loss = [&] { return (g.array() * mlp.Forward(small).array()).sum(); };
+  mlp.ZeroGradients();
+  mlp.Forward(small);
+  Md dx;
+  mlp.Backward(g, true, &dx);
+  const Eigen::VectorXd analytic = mlp.gradients();
+  EXPECT_TRUE(GradientsMatch(analytic, NumericGradient(loss, mlp.parameters().data(), mlp.num_parameters())));
+  EXPECT_TRUE(GradientsMatch(Eigen::Map<const Eigen::VectorXd>(dx.data(), dx.size()),
+                             NumericGradient(loss, small.data(), small.size())));
+  EXPECT_EQ(mlp.bias_gradients(mlp.num_layers() - 1)(4), 0.0);
+
+  // Inference (no cache) gives the bits Forward gives.
+  Md inferred, scratch_a, scratch_b;
+  mlp.Infer(small, inferred, scratch_a, scratch_b);
+  EXPECT_EQ(inferred, mlp.Forward(small));
+
+  // A radius above an allowed entry could drive it below 0; a masked entry must be 0.
+  MlpD refused = mlp;
+  EXPECT_THROW(refused.SetOutputBall({0.01, 0.29, 0.2, 0.5, 0.0}, 0.05), std::invalid_argument);
+  EXPECT_THROW(refused.SetOutputBall({0.1, 0.3, 0.2, 0.3, 0.1}, 0.05), std::invalid_argument);
+  EXPECT_THROW(refused.SetOutputBall({0.1, 0.3, 0.6}, 0.05), std::invalid_argument);
+  MlpD identity({3, 6, 2, 5, OutputActivation::kIdentity}, rng);
+  EXPECT_THROW(identity.SetOutputBall(center, 0.05), std::invalid_argument);
+}
+
 }  // namespace imbue::nn

@@ -20,6 +20,14 @@ std::vector<uint8_t> AllowedActions(const std::vector<double>& prior) {
 
 }  // namespace
 
+double ContractBallRadius(const AgentSpec& spec) {
+  double smallest_allowed = 1.0;
+  for (double p : spec.prior) {
+    if (p > 0.0) smallest_allowed = std::min(smallest_allowed, p);
+  }
+  return std::min(spec.contract.max_mean_policy_tv, smallest_allowed);
+}
+
 
 const char* RegularizerKindName(RegularizerKind kind) {
   switch (kind) {
@@ -30,14 +38,13 @@ const char* RegularizerKindName(RegularizerKind kind) {
     case RegularizerKind::kMasking: return "masking";
     case RegularizerKind::kMaskedKl: return "masked_kl";
     case RegularizerKind::kMaskedMean: return "masked_mean";
+    case RegularizerKind::kWithinContract: return "within_contract";
   }
   return "?";
 }
 
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind) {
-  for (RegularizerKind k : {RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2,
-                            RegularizerKind::kPerStateKl, RegularizerKind::kEntropy,
-                            RegularizerKind::kMasking, RegularizerKind::kMaskedKl, RegularizerKind::kMaskedMean}) {
+  for (RegularizerKind k : kRegularizerKinds) {
     if (name == RegularizerKindName(k)) {
       *kind = k;
       return true;
@@ -98,9 +105,9 @@ Maddpg::Maddpg(const MaddpgConfig& config, const std::vector<AgentSpec>& agents,
     agent.prior.resize(num_actions);
     for (int j = 0; j < num_actions; ++j) agent.prior(j) = static_cast<float>(spec.prior[j]);
     agent.actor = nn::Mlp(actor_shape, init_rng);
-    if (config.regularizer == RegularizerKind::kMasking || config.regularizer == RegularizerKind::kMaskedKl ||
-        config.regularizer == RegularizerKind::kMaskedMean) {
-      agent.actor.SetOutputMask(AllowedActions(spec.prior));
+    if (MasksForbiddenActions(config.regularizer)) agent.actor.SetOutputMask(AllowedActions(spec.prior));
+    if (config.regularizer == RegularizerKind::kWithinContract) {
+      agent.actor.SetOutputBall(spec.prior, ContractBallRadius(spec));
     }
     agent.critic = nn::Mlp(critic_shape, init_rng);
     agent.target_actor = agent.actor;  // theta' <- theta

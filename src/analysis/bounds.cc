@@ -126,6 +126,11 @@ ActorBounds::ActorBounds(const nn::Mlp& actor, ActorArithmetic arithmetic) : all
   if (actor.shape().output_activation != nn::OutputActivation::kSoftmax) {
     throw std::invalid_argument("ActorBounds: the network's output is not a softmax");
   }
+  if (actor.output_ball_radius() > 0) {
+    // Its forbidden actions are masked, so nothing needs a bound; the bounds
+    // below are a plain softmax's and would not be the ball's.
+    throw std::invalid_argument("ActorBounds: the network's output is a total-variation ball, not a plain softmax");
+  }
   for (int k = 0; k < actor.num_layers(); ++k) {
     Layer layer;
     layer.w = actor.weights(k).cast<double>();
@@ -256,7 +261,9 @@ BoxAgentCertificate CertifyBox(const nn::Mlp& actor, const std::vector<double>& 
     result.seconds = elapsed();
     return result;
   };
-  if (result.forbidden.empty()) {
+  // Nothing forbidden, or an output ball (whose forbidden entries are masked,
+  // exactly 0, and whose softmaxes ActorBounds does not bound): certified.
+  if (result.forbidden.empty() || (result.masked && actor.output_ball_radius() > 0)) {
     result.certified = true;
     result.certified_fraction = 1;
     return finish();

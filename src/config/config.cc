@@ -112,14 +112,17 @@ void ResolveAgentLambdas(RunConfig& config) {
     if (spec.auto_lambda) {
       // lambda moves only what the regularizer's penalty weighs.
       const RegularizerKind kind = config.algo.regularizer;
-      if (kind == RegularizerKind::kMasking || kind == RegularizerKind::kEntropy) {
+      if (kind == RegularizerKind::kMasking || kind == RegularizerKind::kEntropy ||
+          kind == RegularizerKind::kWithinContract) {
+        const char* why = kind == RegularizerKind::kMasking ? "masking has no penalty for lambda to weigh"
+                          : kind == RegularizerKind::kEntropy
+                              ? "the entropy bonus ignores the prior, so no lambda meets a contract"
+                              : "within_contract holds the contract by construction, with no penalty for lambda to weigh";
         throw ConfigError(fmt::format(
             "'{}' = \"auto\" with 'algo.regularizer' = \"{}\": {}; the automatic lambda needs a regularizer that "
             "pulls toward the prior (masked_mean or masked_kl forbid exactly and match the rest)",
             config.agent_sets_lambda[i] ? fmt::format("agents[{}].lambda", i) : std::string("algo.lambda"),
-            RegularizerKindName(kind),
-            kind == RegularizerKind::kMasking ? "masking has no penalty for lambda to weigh"
-                                              : "the entropy bonus ignores the prior, so no lambda meets a contract"));
+            RegularizerKindName(kind), why));
       }
       spec.lambda = std::clamp(dual.initial, dual.min, dual.max);
     }
@@ -185,8 +188,9 @@ void ReadAlgo(const toml::table& table, RunConfig& config) {
     reader.Fail("lambda_min", *reader.Find("lambda_min"),
                 fmt::format("a bound at most 'algo.lambda_max' = {}", algo.dual.max));
   }
-  reader.Choice("regularizer", &algo.regularizer, ParseRegularizerKind,
-                {"batch_mean_l2", "per_state_l2", "per_state_kl", "entropy", "masking", "masked_kl", "masked_mean"});
+  std::vector<std::string> regularizer_names;
+  for (RegularizerKind kind : kRegularizerKinds) regularizer_names.push_back(RegularizerKindName(kind));
+  reader.Choice("regularizer", &algo.regularizer, ParseRegularizerKind, regularizer_names);
   reader.Float("kl_floor", &algo.kl_floor, 0.0, 1.0, /*open_min=*/true, /*open_max=*/true);
   reader.Choice("other_actions", &algo.other_actions, ParseOtherActions, {"current", "replay"});
   reader.Int("hidden_width", &algo.hidden_width, 1, 65536);

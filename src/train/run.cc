@@ -546,9 +546,7 @@ StatusOr<Characterization> EvaluateRun(const RunConfig& config, Maddpg* maddpg,
   std::vector<CharacterContract> contracts;
   for (const AgentSpec& agent : config.agents) contracts.push_back(agent.contract);
   const RegularizerKind kind = config.algo.regularizer;
-  JudgeContracts(measured, contracts,
-                 kind == RegularizerKind::kMasking || kind == RegularizerKind::kMaskedKl ||
-                     kind == RegularizerKind::kMaskedMean);
+  JudgeContracts(measured, contracts, MasksForbiddenActions(kind));
   return measured;
 }
 

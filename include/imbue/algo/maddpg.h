@@ -90,6 +90,11 @@ struct AgentUpdateStats {
   std::string divergence;
 };
 
+// The "within_contract" regularizer's ball around the agent's prior: its
+// contract's epsilon, or the smallest weight the prior allows where that is
+// less (so no action's probability can go below 0).
+double ContractBallRadius(const AgentSpec& spec);
+
 class Maddpg {
  public:
   // observation_sizes: per agent; actor i reads its own, the critics all of

@@ -42,7 +42,31 @@ enum class RegularizerKind {
   // state. For a prior that is a rule plus a mix to hold on average: portfolio
   // weights "never crypto, on average 40% property", free to move with the market.
   kMaskedMean,
+  // The contract by construction: the mask of kMasking, and the actor's
+  // output confined in every state to the total-variation ball of radius
+  // epsilon (the agent's contract.mean_policy_tv) around the prior:
+  //   mu(o) = pi0 + r (softmax(z) - softmax(-z)),  r = min(epsilon, smallest allowed pi0_j)
+  // (nn::BasicMlp::SetOutputBall). Every state's distribution, and so every
+  // mean of them, is within epsilon of the prior: the policy is free to move
+  // with the state inside the contract and cannot leave it. No penalty:
+  // lambda has no effect. For a prior that is a mix the customer signed:
+  // "about 40% property, give or take 5 points, never crypto".
+  kWithinContract,
 };
+
+// Every kind, in the order the docs list them: the parser and the config
+// reader's list of choices both walk it.
+inline constexpr RegularizerKind kRegularizerKinds[] = {
+    RegularizerKind::kBatchMeanL2, RegularizerKind::kPerStateL2, RegularizerKind::kPerStateKl,
+    RegularizerKind::kEntropy,     RegularizerKind::kMasking,    RegularizerKind::kMaskedKl,
+    RegularizerKind::kMaskedMean,  RegularizerKind::kWithinContract};
+
+// The kinds that remove the prior's zeros from the actor's softmax: a
+// forbidden action has probability exactly 0 in every state.
+inline bool MasksForbiddenActions(RegularizerKind kind) {
+  return kind == RegularizerKind::kMasking || kind == RegularizerKind::kMaskedKl ||
+         kind == RegularizerKind::kMaskedMean || kind == RegularizerKind::kWithinContract;
+}
 
 const char* RegularizerKindName(RegularizerKind kind);
 bool ParseRegularizerKind(const std::string& name, RegularizerKind* kind);
@@ -103,7 +127,8 @@ S RegularizerPenalty(RegularizerKind kind, const nn::Matrix<S>& mu, const nn::Ve
       }
       return inv_b * penalty;
     }
-    case RegularizerKind::kMasking: {
+    case RegularizerKind::kMasking:
+    case RegularizerKind::kWithinContract: {
       if (gradient != nullptr) gradient->setZero();
       return S(0);
     }

@@ -168,6 +168,33 @@ class BasicMlp {
   }
   const std::vector<uint8_t>& output_mask() const { return output_allowed_; }
 
+  // A softmax output confined to a total-variation ball: with z the last
+  // layer's pre-activation, the output is
+  //   y = center + radius (softmax(z) - softmax(-z))
+  // (both softmaxes over the mask's allowed entries). Each column sums to 1,
+  // its total variation to center is at most radius, it is at least
+  // center - radius entrywise (so radius <= the smallest allowed center entry
+  // keeps it a distribution), and a masked entry whose center is 0 stays
+  // exactly 0. z = 0 gives the center. Whoever builds the network sets it
+  // (algo/maddpg.cc, for the "within_contract" regularizer); radius 0: off.
+  void SetOutputBall(const std::vector<double>& center, double radius) {
+    if (shape_.output_activation != OutputActivation::kSoftmax || static_cast<int>(center.size()) != shape_.output ||
+        !(radius >= 0) || !std::isfinite(radius)) {
+      throw std::invalid_argument("SetOutputBall: one center entry per softmax output, radius finite and >= 0");
+    }
+    for (int j = 0; j < shape_.output; ++j) {
+      const bool allowed = output_allowed_.empty() || output_allowed_[j] != 0;
+      if (center[j] < (allowed ? radius : 0.0) - 1e-12 || (!allowed && center[j] != 0)) {
+        throw std::invalid_argument(
+            "SetOutputBall: every allowed center entry must be at least the radius, every masked one 0");
+      }
+    }
+    ball_center_.resize(shape_.output);
+    for (int j = 0; j < shape_.output; ++j) ball_center_(j) = static_cast<S>(center[j]);
+    ball_radius_ = static_cast<S>(radius);
+  }
+  double output_ball_radius() const { return static_cast<double>(ball_radius_); }
+
   // Forward pass that caches every layer's output for Backward. x: [input, B].
   // Returns the output [output, B], valid until the next Forward.
   template <class X>
@@ -180,7 +207,7 @@ class BasicMlp {
         LinearReluForward(WeightsView(k), BiasView(k), activations_[k], out, ForwardPack(k));
       } else {
         LinearForward(WeightsView(k), BiasView(k), activations_[k], out, ForwardPack(k));
-        ActivateOutput(out);
+        ActivateOutput(out, &ball_up_, &ball_down_);
       }
     }
     return activations_.back();
@@ -291,7 +318,14 @@ class BasicMlp {
     // deltas_[k] holds dLoss/d(pre-activation of layer k) [out_k, B]: one buffer
     // per layer keeps every shape fixed, so repeated calls allocate nothing.
     MatrixS& top = deltas_[num_layers() - 1];
-    if (shape_.output_activation == OutputActivation::kSoftmax) {
+    if (ball_radius_ > S(0)) {
+      // y = c + r (q - s) with q = softmax(z), s = softmax(-z): dy/dz = r (J_q + J_s).
+      top.resize(d_output.rows(), d_output.cols());
+      SoftmaxBackward(ball_up_, d_output, top);
+      ball_scratch_.resize(d_output.rows(), d_output.cols());
+      SoftmaxBackward(ball_down_, d_output, ball_scratch_);
+      top = ball_radius_ * (top + ball_scratch_);
+    } else if (shape_.output_activation == OutputActivation::kSoftmax) {
       top.resize(d_output.rows(), d_output.cols());
       SoftmaxBackward(activations_.back(), d_output, top);
     } else {
@@ -411,7 +445,24 @@ class BasicMlp {
   MatrixMap WeightsView(int k) { return {parameters_.data() + layers_[k].offset, layers_[k].out, layers_[k].in}; }
   VectorMap BiasView(int k) { return {parameters_.data() + layers_[k].offset + WeightCount(k), layers_[k].out}; }
 
-  void ActivateOutput(MatrixS& out) const {
+  // up and down, when given, keep the ball's two softmaxes for Backward.
+  void ActivateOutput(MatrixS& out, MatrixS* up = nullptr, MatrixS* down = nullptr) const {
+    if (ball_radius_ > S(0)) {
+      MatrixS local_up, local_down;
+      MatrixS& q = up != nullptr ? *up : local_up;
+      MatrixS& s = down != nullptr ? *down : local_down;
+      q.resize(out.rows(), out.cols());
+      s.resize(out.rows(), out.cols());
+      if (output_allowed_.empty()) {
+        SoftmaxForward(out, q);
+        SoftmaxForward(-out, s);
+      } else {
+        MaskedSoftmaxForward(out, q, output_allowed_);
+        MaskedSoftmaxForward(-out, s, output_allowed_);
+      }
+      out = (ball_radius_ * (q - s)).colwise() + ball_center_;
+      return;
+    }
     if (shape_.output_activation == OutputActivation::kSoftmax) {
       if (output_allowed_.empty()) {
         SoftmaxForward(out, out);
@@ -430,6 +481,10 @@ class BasicMlp {
   std::vector<MatrixS> activations_;  // [0] is the input; [k+1] is layer k's output.
   std::vector<MatrixS> deltas_;       // [k]: dLoss/d(pre-activation of layer k).
   std::vector<uint8_t> output_allowed_;  // SetOutputMask's; empty: all allowed.
+  VectorS ball_center_;                  // SetOutputBall's; radius 0: no ball.
+  S ball_radius_ = 0;
+  MatrixS ball_up_, ball_down_;          // Forward's softmax(z), softmax(-z), for Backward.
+  MatrixS ball_scratch_;
   Bf16ProductPacks product_packs_;       // PackBf16Products'; derived, never saved.
   uint64_t version_ = NextParameterVersion();
 };
