@@ -21,7 +21,9 @@ from study_format import mean_sd
 PRESETS = ["advisors", "household", "advisors-history"]
 # The baselines a practitioner expects, in the order of the table (those a preset lacks are left out).
 BASELINES = ["prior_sampler", "fixed_mix_at_prior", "merton_within_character", "equal_weight", "glide_path",
-             "merton_unconstrained", "equities_60_bonds_40", "all_cash"]
+             "optimum_within_contract", "optimum_policy", "merton_unconstrained", "equities_60_bonds_40", "all_cash"]
+# The presets `imbue oracle` solves: their evaluations run both optima's policies (eval --optimum) too.
+OPTIMUM_PRESETS = {"advisors", "household"}
 
 
 def run(cmd):
@@ -34,7 +36,8 @@ def evaluation(args, preset, seed):
         run([args.imbue, "train", f"configs/{preset}.toml", "--set", f"seed={seed}", "--out", out, "-q", "--force"])
     path = os.path.join(out, "evaluation.json")
     if not os.path.exists(path):
-        run([args.imbue, "eval", out, "--episodes", str(args.episodes), "--seed", str(args.eval_seed)])
+        optimum = ["--optimum"] if preset in OPTIMUM_PRESETS else []
+        run([args.imbue, "eval", out, "--episodes", str(args.episodes), "--seed", str(args.eval_seed)] + optimum)
     with open(path) as f:
         return json.load(f)
 

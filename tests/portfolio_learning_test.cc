@@ -45,6 +45,11 @@ void TrainAndCheck(const std::string& preset, int iterations) {
       // 300 iterations hold the character loosely (full runs: docs/results-portfolio.md);
       // a policy collapsed onto one class (TV 0.6-0.9 from these priors) fails here.
       EXPECT_LT(agent.mean_policy_tv, 0.3) << preset << " agent " << i;
+      if (run->config.algo.regularizer == RegularizerKind::kWithinContract) {
+        // Held by construction: after 300 iterations as after any number.
+        EXPECT_LE(agent.mean_policy_tv, run->config.agents[i].contract.max_mean_policy_tv + 1e-6)
+            << preset << " agent " << i;
+      }
       for (double p : agent.prior) forbidding += p == 0.0;
       // Every customer has the finance report beside the baselines.
       const nlohmann::json& strategies = agent.environment.at("finance").at("strategies");
