@@ -869,5 +869,63 @@ TEST(PortfolioConfigReader, MistakesAreNamedByKey) {
   EXPECT_NE(error("[[env.customers]]\nspending = \"lavish\"").find("'env.customers[0].spending'"), std::string::npos);
 }
 
+
+// Issue 33, class 7: a legal-looking config whose wealth outgrows what the
+// environment (and a checkpoint) holds, or whose utility no critic can learn,
+// is refused when read, naming its keys; a path that gets there anyway stops
+// the environment, naming the month, instead of training on it.
+TEST(PortfolioConfigReader, MarketsThatOutgrowTheEnvironmentAndUnlearnableUtilitiesAreRefused) {
+  testing::TempDir dir;
+  const std::string path = dir / "boom.csv";
+  std::string boom = "month,cash,bonds,equities,property,crypto\n";
+  for (int r = 0; r < 200; ++r) boom += fmt::format("2000-{:02d},10,10,10,10,10\n", r % 12 + 1);
+  WriteAll(path, boom);
+  StatusOr<RunConfig> config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path) + "\nblock_months = 12"), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find("'env.returns_csv' (" + path + ") over 'env.horizon_months'"), std::string::npos)
+      << config.message();
+
+  const std::string explosive = "horizon_months = 1200\n[env.market]\nmean = [0.03, 0.045, 3.0, 0.085, 0.05]\n"
+                                "stress_mean = [0.03, 0.045, 3.0, 0.085, 0.05]";
+  config = ParseRunConfig(PortfolioConfigText(explosive), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find("'env.market.mean' over 'env.horizon_months' = 1200"), std::string::npos)
+      << config.message();
+  config = ParseRunConfig(PortfolioConfigText("horizon_months = 1200"), "c.toml");
+  EXPECT_TRUE(config.ok()) << config.message();  // The default market over a century is fine.
+
+  config = ParseRunConfig(PortfolioConfigText("[[env.customers]]\nrisk_aversion = 20"), "c.toml");
+  ASSERT_FALSE(config.ok());
+  EXPECT_NE(config.message().find("'env.customers[0].risk_aversion' = 20 with 'env.wealth_floor' = 0.01"),
+            std::string::npos)
+      << config.message();
+  EXPECT_NE(config.message().find("at most 4"), std::string::npos) << config.message();
+  config = ParseRunConfig(PortfolioConfigText("wealth_floor = 0.5\n[[env.customers]]\nrisk_aversion = 20"), "c.toml");
+  EXPECT_TRUE(config.ok()) << config.message();
+
+  // Past the reader (a table swapped in behind it, as a Python caller could):
+  // the environment stops at the month the holdings pass its bound.
+  WriteAll(path, Table(60));
+  config = ParseRunConfig(PortfolioConfigText("returns_csv = " + Quote(path) + "\nblock_months = 12"), "c.toml");
+  ASSERT_TRUE(config.ok()) << config.message();
+  PortfolioConfig swapped = ConfigOf(*config);
+  StatusOr<ReturnsTable> table = ParseReturnsCsv(boom, path, kFive);
+  ASSERT_TRUE(table.ok()) << table.message();
+  swapped.table = std::make_shared<const ReturnsTable>(*std::move(table));
+  PortfolioEnv env(swapped, false);
+  env.Reset(1);
+  const std::vector<float> equities = {0, 0, 1, 0, 0};
+  std::string message;
+  for (int month = 0; month < swapped.horizon_months && message.empty(); ++month) {
+    try {
+      env.StepAllocations(equities);
+    } catch (const std::runtime_error& error) {
+      message = error.what();
+    }
+  }
+  EXPECT_NE(message.find("holdings reached"), std::string::npos) << message;
+  EXPECT_NE(message.find("in month"), std::string::npos) << message;
+}
+
 }  // namespace
 }  // namespace imbue

@@ -31,6 +31,7 @@ class TableReader {
   TableReader(const toml::table& table, std::string path) : table_(table), path_(std::move(path)) {}
 
   std::string KeyPath(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  const std::string& path() const { return path_; }
 
   // The node for key, or nullptr; either way the key becomes a known one.
   const toml::node* Find(const std::string& key);

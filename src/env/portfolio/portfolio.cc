@@ -276,9 +276,31 @@ void PortfolioEnv::Advance(std::span<const double> targets) {
     }
   }
   for (int i = 0; i < n; ++i) rewards_float_[i] = static_cast<float>(rewards_[i]);
+  CheckRepresentable();
   ++month_;
   if (last_month) std::fill(terminated_.begin(), terminated_.end(), 1);
   WriteObservations();
+}
+
+// The config reader refuses markets that can compound past
+// kMaxPortfolioWealth (portfolio_config.cc); a path beyond its bound, or an
+// environment driven from Python, stops here, naming the month, rather than
+// training on values a checkpoint of this state would refuse to load.
+void PortfolioEnv::CheckRepresentable() const {
+  const auto refuse = [&](const std::string& what, double value) {
+    throw std::runtime_error(fmt::format(
+        "portfolio: {} reached {:.3g} in month {}, beyond the {:.0e} the environment represents: the market "
+        "compounds past any portfolio (lower env.market's means or the returns table's, or env.horizon_months)",
+        what, value, month_ + 1, kMaxPortfolioWealth));
+  };
+  if (!(price_index_ <= kMaxPortfolioWealth)) refuse("the price index", price_index_);
+  for (int p = 0; p < config_.num_portfolios(); ++p) {
+    const std::string& name = config_.customers[p].name;
+    for (double h : holdings(p)) {
+      if (!(h <= kMaxPortfolioWealth)) refuse(fmt::format("customer \"{}\"'s holdings", name), h);
+    }
+    if (!(debt_[p] <= kMaxPortfolioWealth)) refuse(fmt::format("customer \"{}\"'s debt", name), debt_[p]);
+  }
 }
 
 std::span<const double> PortfolioEnv::holdings(int portfolio) const {

@@ -125,6 +125,92 @@ CustomerConfig ReadCustomer(TableReader& reader) {
   return c;
 }
 
+// The largest utility, in goals' units, a reward may have: beyond it the
+// critic's targets span more than float32 and the Adam steps can resolve,
+// and training reports a divergence that no learning rate cures (issue 33:
+// risk aversion 20 at the default floor gave rewards near 8e18).
+constexpr double kMaxUtilityMagnitude = 1e6;
+
+// A customer whose utility at the wealth floor is out of that range is
+// refused, naming the two keys that set it and the largest risk aversion
+// this floor allows.
+void CheckUtilityRange(const PortfolioConfig& config, const std::string& env_path) {
+  if (config.objective != ObjectiveKind::kCrraGoal) return;
+  for (size_t p = 0; p < config.customers.size(); ++p) {
+    const Objective objective = config.objective_of(static_cast<int>(p));
+    const double at_floor = std::abs(objective(config.wealth_floor));
+    if (std::isfinite(at_floor) && at_floor <= kMaxUtilityMagnitude) continue;
+    Objective probe = objective;
+    double allowed = 1.0;
+    for (double r = 1.0; r <= 20.0; r += 0.5) {
+      probe.risk_aversion = r;
+      if (std::abs(probe(config.wealth_floor)) <= kMaxUtilityMagnitude) allowed = r;
+    }
+    throw ConfigError(fmt::format(
+        "'{0}.customers[{1}].risk_aversion' = {2} with '{0}.wealth_floor' = {3}: the utility at the floor is "
+        "{4:.3g}, beyond the {5:.0e} a reward can carry and a critic can learn (every run would diverge); "
+        "with this floor the risk aversion can be at most {6}, or raise the floor",
+        env_path, p, config.customers[p].risk_aversion, config.wealth_floor, objective(config.wealth_floor),
+        kMaxUtilityMagnitude, allowed));
+  }
+}
+
+// The most a path's log growth can be for the market, and which keys set it.
+// A table: the best path the block sampler can stitch, block by block, of
+// each month's best class (an exact bound). The simulator: every class's
+// 12-month mean over the horizon plus 12 of its 12-month standard deviations
+// (beyond that, the environment's own guard stops the run, naming the month).
+double LargestLogGrowth(const PortfolioConfig& config) {
+  const int horizon = config.horizon_months;
+  if (config.table != nullptr) {
+    const ReturnsTable& t = *config.table;
+    std::vector<double> best(static_cast<size_t>(t.rows));
+    for (int row = 0; row < t.rows; ++row) {
+      double top = std::log(t.inflation_gross[row]);  // The index compounds too.
+      for (int j = 0; j < t.num_assets; ++j) top = std::max(top, std::log(t.gross[row * t.num_assets + j]));
+      best[row] = std::max(top, 0.0);
+    }
+    const auto best_window = [&](int length) {
+      double sum = 0, top = 0;
+      for (int row = 0; row < t.rows; ++row) {
+        sum += best[row];
+        if (row >= length) sum -= best[row - length];
+        top = std::max(top, sum);
+      }
+      return top;
+    };
+    const int block = std::min({config.block_months, horizon, t.rows});
+    return (horizon / block) * best_window(block) + best_window(horizon % block);
+  }
+  const MarketParameters& m = config.market;
+  const double years = horizon / 12.0;
+  double top = m.inflation_mean * years + 12.0 * m.inflation_volatility * std::sqrt(years);
+  for (size_t j = 0; j < m.mean.size(); ++j) {
+    top = std::max(top, m.mean[j] * years + 12.0 * m.volatility[j] * std::sqrt(years));
+  }
+  return std::max(top, 0.0);
+}
+
+// Wealth that can outgrow what the environment represents (and a checkpoint
+// holds, kMaxPortfolioWealth) is refused before training, not found when a
+// checkpoint fails to load (issue 33).
+void CheckWealthRange(const PortfolioConfig& config, const std::string& env_path) {
+  const double growth = LargestLogGrowth(config);
+  double start = 0;
+  for (const CustomerConfig& c : config.customers) {
+    start = std::max(start, c.initial_wealth + config.horizon_months * (c.income + c.spending_amount));
+  }
+  // Income and bills follow the price index, which the growth bounds too.
+  const double log_largest = std::log(std::max(start, 1.0)) + 2.0 * growth;
+  if (log_largest <= std::log(kMaxPortfolioWealth)) return;
+  const std::string market = config.table != nullptr ? fmt::format("'{}.returns_csv' ({})", env_path, config.table->source)
+                                                     : fmt::format("'{}.market.mean'", env_path);
+  throw ConfigError(fmt::format(
+      "{} over '{}.horizon_months' = {} can compound wealth to about 1e{:.0f}, beyond the 1e{:.0f} the environment "
+      "represents (a checkpoint would not load): lower the market's returns or the horizon",
+      market, env_path, config.horizon_months, log_largest / std::log(10.0), std::log10(kMaxPortfolioWealth)));
+}
+
 std::vector<CustomerConfig> ReadCustomers(TableReader& env, const PortfolioConfig& config) {
   const int portfolios = config.num_portfolios();
   const toml::node* node = env.Find("customers");
@@ -272,6 +358,8 @@ PortfolioConfig ReadPortfolioConfig(TableReader& reader, int num_agents) {
     }
     config.calibrated = std::make_shared<const CalibratedMarket>(std::move(*calibrated));
   }
+  CheckUtilityRange(config, reader.path());
+  CheckWealthRange(config, reader.path());
   return config;
 }
 

@@ -194,6 +194,7 @@ class PortfolioEnv final : public MultiAgentEnv {
  private:
   void DrawMonth(std::span<double> log_returns, double* log_inflation);
   double DrawSpending(const CustomerConfig& customer, int month);
+  void CheckRepresentable() const;
   void Advance(std::span<const double> targets);  // One month, targets: portfolios x K.
   void WriteObservations();
 
