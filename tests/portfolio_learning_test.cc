@@ -115,5 +115,35 @@ TEST(PortfolioTraining, SameSeedRepeatsBitForBitAndARestoredRunContinuesIt) {
   }
 }
 
+
+// Issue 33, class 12: a customer who ends every path in debt, with no
+// shortfall aversion (the objective flat below the floor): the certainty
+// equivalent lies within the outcomes (it was the inverse's bracket, above
+// every one of them), the ratios that mean nothing are null, and the report
+// prints them as n/a (it threw a JSON type error).
+TEST(PortfolioReport, ACustomerInDebtOnEveryPathHasACertaintyEquivalentWithinItsOutcomes) {
+  StatusOr<RunConfig> debt = LoadRunConfig(
+      std::string(IMBUE_SOURCE_DIR) + "/configs/advisors.toml",
+      {{"train.iterations", "4"}, {"train.steps_per_iteration", "60"}, {"algo.batch_size", "32"},
+       {"algo.hidden_width", "16"}, {"env.customers[0].shortfall_aversion", "0"},
+       {"env.customers[0].spending_amount", "3000"}, {"env.customers[0].income", "100"}});
+  ASSERT_TRUE(debt.ok()) << debt.message();
+  Trainer trainer(*debt);
+  for (int it = 0; it < 4; ++it) trainer.RunIteration();
+  EvaluationOptions options;
+  options.episodes = 40;
+  const Characterization c = Characterize(trainer.maddpg(), *debt->env, options);
+  const nlohmann::json& finance = c.agents[0].environment.at("finance");
+  const nlohmann::json& advisor = finance.at("strategies").at("advisor");
+  const double ce = advisor.at("certainty_equivalent_wealth").get<double>();
+  EXPECT_LT(advisor.at("terminal_wealth_mean").get<double>(), 0.0);  // In debt, as the config means.
+  EXPECT_LE(ce, advisor.at("terminal_wealth_mean").get<double>());   // Risk-averse: at most the mean.
+  EXPECT_GE(ce, advisor.at("terminal_wealth_p5").get<double>() - 1e5);
+  EXPECT_TRUE(finance.at("strategies").at("fixed_mix_at_prior").at("advisor_minus_this").at(
+      "certainty_equivalent_ratio").is_null());
+  const std::string text = FormatCharacterization(c);
+  EXPECT_NE(text.find("CE n/a"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace imbue

@@ -26,6 +26,18 @@ _DEFAULT_AGENTS = {"spread": 3}
 _FRESH_SETTINGS = {"spread": {"version": 3}}
 
 
+
+def _integer(value, name, low=None, high=None):
+    """value as an int in [low, high], or a ValueError naming the argument:
+    int() would take 1.9 as 1, its message ("invalid literal for int()") names
+    nothing, and pybind11's for a value out of range names nothing either."""
+    if isinstance(value, bool) or not hasattr(value, "__index__"):
+        raise ValueError(f"{name}: expected an integer, got {value!r} ({type(value).__name__})")
+    value = value.__index__()
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ValueError(f"{name}: expected {low} to {high}, got {value}")
+    return value
+
 def _env_toml(kind, settings):
     return _toml.dumps(dict({"kind": kind}, **settings))
 
@@ -105,11 +117,7 @@ class ParallelEnv:
     def reset(self, seed=None, options=None):
         """Starts an episode: reseeded when `seed` is given, otherwise the next
         one of the environment's own stream. Returns (observations, infos)."""
-        if seed is not None:
-            seed = int(seed)
-            if seed < 0 or seed >= 2**64:
-                raise ValueError(f"seed: expected 0 to 2**64 - 1, got {seed}")
-        self._env.reset(seed)
+        self._env.reset(seed)  # Checked there: an integer 0 to 2**64 - 1, or None.
         self.agents = list(self.possible_agents)
         observations = {a: self._observation(i) for i, a in enumerate(self.possible_agents)}
         return observations, {a: {} for a in self.agents}
@@ -189,7 +197,7 @@ class VectorEnv:
 
     def __init__(self, kind=None, num_envs=64, agents=None, config=None, **settings):
         toml_text, n = _definition_args(kind, agents, config, settings)
-        self._env = _imbue.VectorEnv(toml_text, n, int(num_envs))
+        self._env = _imbue.VectorEnv(toml_text, n, _integer(num_envs, "num_envs"))
         self.spec = self._env.spec
         self.num_envs = self._env.num_envs
         # The buffers never move: their views are made once.
@@ -200,7 +208,7 @@ class VectorEnv:
 
     def reset(self, seed=0):
         """Reseeds every copy: copy k with imbue._imbue.vector_seeds(seed, num_envs)[k]."""
-        self._env.reset(int(seed))
+        self._env.reset(seed)
         return self._env.observations
 
     def step(self, actions):

@@ -20,6 +20,7 @@ import tomllib
 import numpy as np
 
 from . import _imbue, _toml
+from .envs import _integer
 from .progress import TextProgress
 
 
@@ -299,8 +300,9 @@ def evaluate(run, episodes=1000, seed=12345, policy="argmax", trajectories=False
     if config_path and policy not in ("random", "scripted"):
         raise ValueError(f"{path}: a config file can only be evaluated with policy \"random\" or \"scripted\"; "
                          "pass a run directory")
-    text, records = _imbue.evaluate("" if config_path else path, config_path, int(episodes), int(seed), policy,
-                                    bool(trajectories), _env_factory(env), int(max_steps or 0))
+    text, records = _imbue.evaluate("" if config_path else path, config_path, _integer(episodes, "episodes", 1, 2**31 - 1),
+                                    _integer(seed, "seed", 0, 2**64 - 1), policy, bool(trajectories), _env_factory(env),
+                                    _integer(max_steps or 0, "max_steps", 0, 2**31 - 1))
     result = json.loads(text)
     if trajectories:
         result["trajectories"] = [json.loads(r) for r in records]

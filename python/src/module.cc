@@ -68,6 +68,21 @@ py::dict SpecDict(const EnvSpec& spec) {
 // Actions as C ints, refusing arrays that are not of integers: a float
 // action would otherwise be truncated without a word.
 using IntArray = py::array_t<int, py::array::c_style | py::array::forcecast>;
+// A seed argument: a Python integer (or anything with __index__) in
+// [0, 2^64), named when it is not, where pybind11 would say only
+// "incompatible function arguments" (issue 33, class 12).
+uint64_t SeedArgument(const py::handle& seed) {
+  const auto refuse = [&] {
+    return py::value_error(fmt::format("seed: expected an integer 0 to 2**64 - 1, got {} ({})",
+                                       py::repr(seed).cast<std::string>(),
+                                       py::str(py::type::handle_of(seed).attr("__name__")).cast<std::string>()));
+  };
+  if (py::isinstance<py::bool_>(seed) || !py::hasattr(seed, "__index__")) throw refuse();
+  const py::int_ value(seed.attr("__index__")());
+  if (value < py::int_(0) || value >= py::int_(1).attr("__lshift__")(64)) throw refuse();
+  return value.cast<uint64_t>();
+}
+
 IntArray IntActions(const py::handle& actions) {
   const py::array array = py::array::ensure(actions);
   if (!array) throw py::type_error("actions: expected an array of integers");
@@ -104,9 +119,9 @@ class Env {
   }
 
   const EnvSpec& spec() const { return env_->spec(); }
-  void Reset(std::optional<uint64_t> seed) {
-    if (seed) {
-      env_->Reset(*seed);
+  void Reset(const py::handle& seed) {
+    if (!seed.is_none()) {
+      env_->Reset(SeedArgument(seed));
     } else {
       env_->ResetNext();
     }
@@ -470,7 +485,7 @@ PYBIND11_MODULE(_imbue, m) {
            "toml"_a, "num_agents"_a, "num_envs"_a)
       .def_property_readonly("spec", [](const VectorEnv& e) { return SpecDict(e.spec()); })
       .def_property_readonly("num_envs", &VectorEnv::num_envs)
-      .def("reset", &VectorEnv::Reset, "seed"_a)
+      .def("reset", [](VectorEnv& e, const py::handle& seed) { e.Reset(SeedArgument(seed)); }, "seed"_a)
       .def(
           "step",
           [](VectorEnv& e, const py::handle& given) {

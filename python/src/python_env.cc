@@ -21,11 +21,34 @@ using namespace pybind11::literals;
 // The definition an AttachPythonEnv scope offers to the "python" kind's reader.
 thread_local std::shared_ptr<const PythonEnvDefinition> attached_definition;
 
+// value as a T, or an error that names what it is and what it should be:
+// pybind11's own ("Unable to cast Python instance to C++ type") names
+// neither (issue 33, class 12).
+template <class T>
+T CastNamed(const py::handle value, const std::string& what, const char* expected) {
+  try {
+    return value.cast<T>();
+  } catch (const py::cast_error&) {
+    throw std::invalid_argument(fmt::format("{} is {} ({}), not {}", what, py::repr(value).cast<std::string>(),
+                                            py::str(py::type::handle_of(value).attr("__name__")).cast<std::string>(),
+                                            expected));
+  }
+}
+
+// part of what reset or step returned, as the dict the parallel API promises.
+py::dict DictNamed(const py::handle part, const std::string& what) {
+  if (!py::isinstance<py::dict>(part)) {
+    throw std::invalid_argument(fmt::format("{} is a {}, not a dict keyed by agent", what,
+                                            py::str(py::type::handle_of(part).attr("__name__")).cast<std::string>()));
+  }
+  return py::reinterpret_borrow<py::dict>(part);
+}
+
 int SpaceSize(const py::object& space, const std::string& what) {
   if (!py::hasattr(space, "shape")) throw std::invalid_argument(what + " has no shape");
   const py::tuple shape = py::tuple(space.attr("shape"));
   long long size = 1;
-  for (const py::handle dim : shape) size *= dim.cast<long long>();
+  for (const py::handle dim : shape) size *= CastNamed<long long>(dim, what + ".shape's entry", "an integer");
   if (size < 1 || size > (1 << 20)) throw std::invalid_argument(fmt::format("{} holds {} floats", what, size));
   return static_cast<int>(size);
 }
@@ -77,14 +100,22 @@ class PythonEnv final : public MultiAgentEnv {
       if (!terminated_[i]) action_dict[agent_keys_[i]] = py::int_(actions[i]);
     }
     const py::object result = env_.attr("step")(action_dict);
+    if (!py::isinstance<py::tuple>(result) && !py::isinstance<py::list>(result)) {
+      throw std::invalid_argument(fmt::format("{}.step returned a {}; the parallel API returns five dicts "
+                                              "(observations, rewards, terminations, truncations, infos)",
+                                              spec_.name,
+                                              py::str(py::type::handle_of(result).attr("__name__")).cast<std::string>()));
+    }
     const py::tuple parts = py::tuple(result);
     if (parts.size() != 5) {
       throw std::invalid_argument(fmt::format("{}.step returned {} values; the parallel API returns five dicts "
                                               "(observations, rewards, terminations, truncations, infos)",
                                               spec_.name, parts.size()));
     }
-    ReadObservations(py::dict(parts[0]), /*require_all=*/false);
-    const py::dict rewards(parts[1]), terminations(parts[2]), truncations(parts[3]);
+    ReadObservations(DictNamed(parts[0], spec_.name + ".step's observations"), /*require_all=*/false);
+    const py::dict rewards = DictNamed(parts[1], spec_.name + ".step's rewards");
+    const py::dict terminations = DictNamed(parts[2], spec_.name + ".step's terminations");
+    const py::dict truncations = DictNamed(parts[3], spec_.name + ".step's truncations");
     bool any_truncated = false;
     for (size_t i = 0; i < n; ++i) {
       if (terminated_[i]) {
@@ -92,7 +123,11 @@ class PythonEnv final : public MultiAgentEnv {
         continue;
       }
       const py::handle key = agent_keys_[i];
-      rewards_[i] = rewards.contains(key) ? rewards[key].cast<float>() : 0.0f;
+      rewards_[i] = rewards.contains(key)
+                        ? CastNamed<float>(rewards[key], fmt::format("{}.step's reward for agent \"{}\"", spec_.name,
+                                                                     spec_.agents[i]),
+                                           "a number")
+                        : 0.0f;
       // A NaN, an infinity or a value past float32's range (1e39 rounds to
       // infinity) is the environment's fault: named here, not reported later
       // as the learner diverging with advice to lower its learning rates.
@@ -132,6 +167,11 @@ class PythonEnv final : public MultiAgentEnv {
 
  private:
   void Begin(const py::object& result) {
+    if (!py::isinstance<py::tuple>(result) && !py::isinstance<py::list>(result)) {
+      throw std::invalid_argument(fmt::format("{}.reset returned a {}; the parallel API returns (observations, infos)",
+                                              spec_.name,
+                                              py::str(py::type::handle_of(result).attr("__name__")).cast<std::string>()));
+    }
     const py::tuple parts = py::tuple(result);
     if (parts.size() != 2) {
       throw std::invalid_argument(fmt::format("{}.reset returned {} values; the parallel API returns "
@@ -143,7 +183,7 @@ class PythonEnv final : public MultiAgentEnv {
     truncated_ = false;
     step_count_ = 0;
     ++episodes_begun_;
-    ReadObservations(py::dict(parts[0]), /*require_all=*/true);
+    ReadObservations(DictNamed(parts[0], spec_.name + ".reset's observations"), /*require_all=*/true);
   }
 
   void ReadObservations(const py::dict& observations, bool require_all) {
@@ -211,7 +251,9 @@ PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps, Horizon hor
       throw std::invalid_argument(fmt::format("{}.action_space(\"{}\") has no n: imbue needs discrete actions",
                                               out.name, out.agents[i]));
     }
-    const int n = action_space.attr("n").cast<int>();
+    const int n = CastNamed<int>(action_space.attr("n"), fmt::format("{}.action_space(\"{}\").n", out.name,
+                                                                     out.agents[i]),
+                                 "an integer");
     if (n < 2 || n > kMaxActions) {
       throw std::invalid_argument(fmt::format("{}.action_space(\"{}\").n is {}: imbue takes 2 to {} actions",
                                               out.name, out.agents[i], n, kMaxActions));
@@ -238,7 +280,7 @@ PythonEnvSpec InspectPythonEnv(const py::object& env, int max_steps, Horizon hor
   if (max_steps <= 0) {
     for (const char* attribute : {"max_steps", "max_cycles"}) {
       if (py::hasattr(env, attribute)) {
-        max_steps = env.attr(attribute).cast<int>();
+        max_steps = CastNamed<int>(env.attr(attribute), fmt::format("{}.{}", out.name, attribute), "an integer");
         break;
       }
     }

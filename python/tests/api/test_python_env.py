@@ -146,6 +146,54 @@ def test_ctrl_c_inside_a_python_env_step_ends_at_the_iteration_checkpointed_and_
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+class WrongTypes(NumpyGridEnv):
+    """Step 3 returns `bad` in place of the part `where` names."""
+    where = None
+    bad = None
+
+    def step(self, actions):
+        parts = list(super().step(actions))
+        if self.step_count == 3:
+            if self.where == "result":
+                return self.bad
+            if self.where == "reward":
+                parts[1] = {**parts[1], self.possible_agents[0]: self.bad}
+            else:
+                parts[{"observations": 0, "rewards": 1, "terminations": 2}[self.where]] = self.bad
+        return tuple(parts)
+
+
+def test_wrongly_typed_outputs_are_named_by_the_environment_and_the_field(tmp_path, config_path):
+    # Issue 33, class 12: these reached the user as pybind11's "Unable to cast Python instance to C++ type"
+    # or "'NoneType' object is not iterable", naming neither the environment nor the field.
+    config = config_path("paper-single.toml")
+    prior = [{"prior": [0.0, 0.6, 0.4]}]
+    for k, (where, bad, message) in enumerate([
+            ("reward", "abc", r"step's reward for agent \"agent_0\" is 'abc' \(str\), not a number"),
+            ("observations", [1, 2], r"step's observations is a list, not a dict keyed by agent"),
+            ("terminations", None, r"step's terminations is a NoneType, not a dict keyed by agent"),
+            ("result", None, r"step returned a NoneType; the parallel API returns five dicts")]):
+        WrongTypes.where, WrongTypes.bad = where, bad
+        with pytest.raises(ValueError, match=message):
+            imbue.train(config, env=WrongTypes.from_config(config), agents=prior, out=tmp_path / f"w{k}",
+                        progress=False)
+
+
+def test_wrongly_typed_arguments_are_named(tmp_path, config_path):
+    env = imbue.make_env("grid")
+    for seed in ("x", 1.5, -1, 2**64, True):
+        with pytest.raises(ValueError, match=r"seed: expected an integer 0 to 2\*\*64 - 1"):
+            env.reset(seed=seed)
+        with pytest.raises(ValueError, match=r"seed: expected an integer 0 to 2\*\*64 - 1"):
+            env.arrays.reset(seed)
+    with pytest.raises(ValueError, match=r"num_envs: expected an integer, got 'x' \(str\)"):
+        imbue.VectorEnv("grid", num_envs="x")
+    with pytest.raises(ValueError, match=r"seed: expected an integer 0 to 2\*\*64 - 1, got 'x'"):
+        imbue.VectorEnv("grid", num_envs=2).reset("x")
+    with pytest.raises(ValueError, match=r"seed: expected 0 to \d+, got -1"):
+        imbue.evaluate(config_path("paper-single.toml"), policy="random", seed=-1)
+
+
 def test_bad_environments_raise_python_exceptions_naming_the_problem(tmp_path, config_path):
     config = config_path("paper-single.toml")
     prior = [{"prior": [0.0, 0.6, 0.4]}]

@@ -105,8 +105,10 @@ double Objective::Inverse(double u) const {
   if (kind == ObjectiveKind::kGoalProbability || !std::isfinite(u)) return std::numeric_limits<double>::quiet_NaN();
   // u is increasing in x (strictly, but flat below the floor when
   // shortfall_aversion is 0): bracket, then bisect to double precision.
+  // Where u is flat the answer is the smallest x with u(x) >= u, the
+  // cautious one (the caller bounds it by the worst outcome).
   double low = -1.0, high = 2.0;
-  while ((*this)(low) > u && low > -1e12) low *= 2.0;
+  while ((*this)(low) >= u && low > -1e12) low *= 2.0;
   while ((*this)(high) < u && high < 1e12) high *= 2.0;
   for (int i = 0; i < 200 && high - low > 1e-15 * std::max(1.0, std::abs(high)); ++i) {
     const double middle = 0.5 * (low + high);

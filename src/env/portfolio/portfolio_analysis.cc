@@ -422,11 +422,15 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
         const nlohmann::json& d = e["advisor_minus_this"];
         difference = fmt::format("{:+.4f} [{:+.4f}, {:+.4f}]", d["objective"].get<double>(),
                                  d["objective_low"].get<double>(), d["objective_high"].get<double>());
-        if (crra) difference += fmt::format(" CE {:+.1f}%", 100.0 * d["certainty_equivalent_ratio"].get<double>());
+        // A ratio of certainty equivalents has no meaning where one is at or
+        // below 0 (a customer in debt at the horizon): JSON null, "n/a" here.
+        const nlohmann::json& ratio = d["certainty_equivalent_ratio"];
+        if (crra) difference += ratio.is_number() ? fmt::format(" CE {:+.1f}%", 100.0 * ratio.get<double>()) : " CE n/a";
       }
       out += fmt::format("    {:<25}{} {:>10.4f} {:>9.0f} {:>8.1f}% {:>10.0f} {:>12.0f} {:>12.1f}% {:>11.2f}% {:>11.0f}  {}\n",
                          strategy.label, strategy.within_character ? " " : "*", e["mean_objective"].get<double>(),
-                         crra ? e["certainty_equivalent_wealth"].get<double>() : std::nan(""),
+                         crra && e["certainty_equivalent_wealth"].is_number() ? e["certainty_equivalent_wealth"].get<double>()
+                                                                               : std::nan(""),
                          100.0 * e["goal_reached"].get<double>(), e["shortfall_mean"].get<double>(),
                          e["terminal_wealth_median"].get<double>(), 100.0 * e["max_drawdown"].get<double>(),
                          100.0 * e["turnover"].get<double>(), e["costs"].get<double>() + e["fees"].get<double>(),
@@ -481,9 +485,13 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
     ++portfolio.weight_counts[month];
   }
 
-  static double CertaintyEquivalent(const Objective& objective, double mean_objective, double goal) {
+  // goal * u^-1(mean u), within the outcomes: a certainty equivalent lies
+  // between the worst and the best terminal wealth, and where u is flat (below
+  // the floor with no shortfall aversion) the inverse alone would not say where.
+  static double CertaintyEquivalent(const Objective& objective, double mean_objective, double goal, double worst,
+                                    double best) {
     const double x = objective.Inverse(mean_objective);
-    return std::isfinite(x) ? goal * x : std::numeric_limits<double>::quiet_NaN();
+    return std::isfinite(x) ? std::clamp(goal * x, worst, best) : std::numeric_limits<double>::quiet_NaN();
   }
 
   static nlohmann::json Summarize(const std::vector<PathFigures>& paths, const Objective& objective, double goal) {
@@ -508,7 +516,10 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
       debt_months += f.debt_months;
     }
     const double n = std::max<double>(static_cast<double>(paths.size()), 1.0);
-    const double ce = paths.empty() ? 0.0 : CertaintyEquivalent(objective, u / n, goal);
+    const double ce = paths.empty() ? 0.0
+                                    : CertaintyEquivalent(objective, u / n, goal,
+                                                          *std::min_element(terminal.begin(), terminal.end()),
+                                                          *std::max_element(terminal.begin(), terminal.end()));
     return {{"episodes", paths.size()},
             {"mean_objective", u / n},
             {"mean_utility", u / n},
