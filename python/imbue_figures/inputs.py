@@ -307,7 +307,13 @@ def load_metrics(path):
         if len(row) != len(header):
             raise InputError(f"{path} line {line_number}: {len(row)} fields, the header has {len(header)}")
         where = f"{path} line {line_number}"
-        iterations.append(parse_iteration(row[0], where))
+        iteration = parse_iteration(row[0], where)
+        # The trainer writes one row per iteration, in order (a resume continues the file): a row that repeats
+        # or goes back is an edited or concatenated file, and would draw one run's curve over another's.
+        if iterations and iteration <= iterations[-1]:
+            raise InputError(f"{where}: iteration {iteration} after {iterations[-1]}: the trainer writes each "
+                             "iteration once, in order (an edited or concatenated file?)")
+        iterations.append(iteration)
         train.append(parse_optional_float(row[2], f"{where}, train_return"))
         test.append(parse_optional_float(row[3], f"{where}, test_return"))
     return {"iteration": np.array(iterations, dtype=float), "train_return": np.array(train, dtype=float),

@@ -330,6 +330,11 @@ class MalformedInputTest(BadInputTestCase):
         self.replace_line("metrics.csv", 5, "5,1280,lots,,0.1,0.1" + ",1" * 6)
         self.assertBadInput("metrics.csv", "line 6", "train_return")
 
+    def test_metrics_rows_out_of_order(self):
+        # Issue 33, class 13: an edited or concatenated metrics.csv was drawn as it was.
+        self.replace_line("metrics.csv", 4, "2,512,-10,,0.1,0.1" + ",1" * 6)
+        self.assertBadInput("metrics.csv", "line 5", "iteration 2 after 3")
+
     def test_metrics_row_with_missing_fields(self):
         self.replace_line("metrics.csv", 3, "3,768,-10")
         self.assertBadInput("metrics.csv", "line 4")
