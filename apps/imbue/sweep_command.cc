@@ -181,8 +181,10 @@ bool LaunchedByMpi() {
 }
 
 // Rank 0 hands out the points one at a time as ranks ask (runs differ in
-// length, so a static split would leave ranks idle), logs every event, and
-// gathers every point's outcome. It polls rather than blocking in MPI_Recv,
+// length, so a static split would leave ranks idle) and gathers every
+// point's outcome. Each worker logs its own points' events as they happen
+// (one O_APPEND write a line): a point that finished is in the log even if
+// rank 0 dies before it hears of it (issue 33, class 10). It polls rather than blocking in MPI_Recv,
 // whose busy wait would take a core from the workers.
 int Coordinate(const SweepSpec& spec, const SweepArgs& args, const std::string& out, int size,
                const std::function<bool()>& should_stop) {
@@ -227,12 +229,9 @@ int Coordinate(const SweepSpec& spec, const SweepArgs& args, const std::string& 
             record.ok() ? nlohmann::json::parse(*record, nullptr, false) : nlohmann::json();
         result.error = parsed.is_object() ? parsed.value("error", "see point.json") : "see point.json";
       }
-      LogResult(out, point, result, rank);
       tally.Add(point, result, rank, args.quiet);
     }
     if (next < queue.size() && !should_stop()) {
-      const SweepPoint point = SweepPointAt(spec, queue[next]);
-      Log(out, point, EventFor(ReadPointState(out, point)), rank);
       int index = queue[next++];
       MPI_Send(&index, 1, MPI_INT, rank, kTagWork, MPI_COMM_WORLD);
     } else {
@@ -244,7 +243,7 @@ int Coordinate(const SweepSpec& spec, const SweepArgs& args, const std::string& 
   return tally.Finish(out, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
 }
 
-void Work(const SweepSpec& spec, const std::string& out, const PointRunOptions& options) {
+void Work(const SweepSpec& spec, const std::string& out, const PointRunOptions& options, int rank) {
   long long message[3] = {-1, 0, 0};
   while (true) {
     MPI_Send(message, 3, MPI_LONG_LONG, 0, kTagReady, MPI_COMM_WORLD);
@@ -253,7 +252,9 @@ void Work(const SweepSpec& spec, const std::string& out, const PointRunOptions& 
     MPI_Recv(&index, 1, MPI_INT, 0, MPI_ANY_TAG, MPI_COMM_WORLD, &status);
     if (status.MPI_TAG == kTagStop) return;
     const SweepPoint point = SweepPointAt(spec, index);
+    Log(out, point, EventFor(ReadPointState(out, point)), rank);
     const PointResult result = RunPoint(spec, point, out, options);
+    LogResult(out, point, result, rank);
     if (result.outcome == PointResult::kChanged) std::fprintf(stderr, "imbue: %s\n", result.error.c_str());
     message[0] = index;
     message[1] = static_cast<long long>(result.outcome);
@@ -385,7 +386,7 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
     if (rank == 0) {
       code = Coordinate(spec, args, out, size, should_stop);
     } else {
-      Work(spec, out, options);
+      Work(spec, out, options, rank);
     }
     MPI_Bcast(&code, 1, MPI_INT, 0, MPI_COMM_WORLD);
     return finish(code);

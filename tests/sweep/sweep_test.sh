@@ -129,6 +129,43 @@ if command -v mpirun > /dev/null && ldd "$imbue" | grep -q libmpi; then
   wait 2>/dev/null || true
   "${mpi[@]}" "$imbue" sweep "$work/k.toml" --out "$work/mk" -q
   check_exactly_once "$work/mk" 6
+
+  # 7. Each worker logs its own points' events (issue 33, class 10): with rank 0 stopped, the point the
+  # worker was running finishes and is in sweep-log.jsonl at once (rank 0 logged it, so a rank 0 killed
+  # before it heard of the point lost the event).
+  mpirun --allow-run-as-root --oversubscribe -np 2 "$imbue" sweep "$work/k.toml" --out "$work/ms" -q \
+    > /dev/null 2>&1 &
+  job=$!
+  rank0=""
+  for _ in $(seq 400); do
+    for pid in $(pgrep -f "^$imbue sweep $work/k.toml --out $work/ms" || true); do
+      tr '\0' '\n' < "/proc/$pid/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0" && rank0=$pid
+    done
+    [ -n "$rank0" ] && break
+    sleep 0.05
+  done
+  [ -n "$rank0" ] || fail "no rank 0 found under mpirun"
+  wait_mid_point "$work/ms" 400
+  kill -STOP "$rank0"
+  done_before=$(grep -l '"done"' "$work"/ms/*/point.json 2>/dev/null || true)
+  name=""
+  for _ in $(seq 1200); do
+    for record in $(grep -l '"done"' "$work"/ms/*/point.json 2>/dev/null || true); do
+      grep -qxF "$record" <<< "$done_before" || name=$(basename "$(dirname "$record")")
+    done
+    [ -n "$name" ] && break
+    sleep 0.05
+  done
+  [ -n "$name" ] || { kill -CONT "$rank0"; fail "no point finished under mpirun with rank 0 stopped"; }
+  sleep 0.5
+  logged=$(/usr/bin/python3 -c '
+import json, sys
+print(sum(1 for line in open(sys.argv[1]) if json.loads(line)["point"] == sys.argv[2]
+          and json.loads(line)["event"] == "done"))' "$work/ms/sweep-log.jsonl" "$name")
+  kill -CONT "$rank0"
+  wait "$job" || fail "the mpirun sweep with rank 0 paused failed"
+  [ "$logged" -ge 1 ] || fail "$name finished while rank 0 was stopped, and sweep-log.jsonl has no done for it"
+  check_exactly_once "$work/ms" 6
 else
   echo "no MPI in this build: the mpirun part is skipped"
 fi
