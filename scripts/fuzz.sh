@@ -18,10 +18,10 @@ cmake --build build-fuzz -j "$(nproc)" --target config_fuzzer checkpoint_fuzzer 
 work=$(mktemp -d)
 export UBSAN_OPTIONS=print_stacktrace=1
 failed=0
-# run NAME FLAGS...: fuzzes build-fuzz/fuzz/NAME from fuzz/corpus/<NAME less _fuzzer>.
+# run NAME SECONDS FLAGS...: fuzzes build-fuzz/fuzz/NAME for SECONDS from fuzz/corpus/<NAME less _fuzzer>.
 run() {
-  local name=$1 corpus=fuzz/corpus/${1%_fuzzer}
-  shift
+  local name=$1 corpus=fuzz/corpus/${1%_fuzzer} seconds=$2
+  shift 2
   mkdir -p "$work/$name/corpus" "$work/$name/artifacts"
   local log="$work/$name/log" rc=0
   # -timeout: an input that takes seconds is a hang here (an iteration takes well under one).
@@ -41,11 +41,12 @@ run() {
     echo "$name: $executions executions in ${seconds}s ($done_line), no crash"
   fi
 }
-run config_fuzzer -dict=fuzz/config.dict
-run checkpoint_fuzzer
-run returns_csv_fuzzer
-run sweep_file_fuzzer -dict=fuzz/config.dict
-run report_inputs_fuzzer
+run config_fuzzer "$seconds" -dict=fuzz/config.dict
+run checkpoint_fuzzer "$seconds"
+run returns_csv_fuzzer "$seconds"
+# The sweep's inputs, twice as long (a minute in CI): issue 33 asked that each find nothing in a minute.
+run sweep_file_fuzzer $((2 * seconds)) -dict=fuzz/config.dict
+run report_inputs_fuzzer $((2 * seconds))
 if [ "$failed" -ne 0 ]; then
   echo "fuzz: failed; logs and inputs kept in $work"
   exit 1
