@@ -111,7 +111,10 @@ if(IMBUE_SANITIZE)
 endif()
 
 option(IMBUE_MPI "Share a sweep's points among MPI ranks (OpenMPI; scripts/build.sh turns it on)" OFF)
-add_executable(imbue_cli apps/imbue/main.cc apps/imbue/sweep_command.cc apps/imbue/certify_command.cc)
+add_executable(imbue_cli
+  apps/imbue/main.cc apps/imbue/cli.cc
+  apps/imbue/train_command.cc apps/imbue/eval_command.cc apps/imbue/oracle_command.cc apps/imbue/plot_command.cc
+  apps/imbue/inspect_command.cc apps/imbue/bench_command.cc apps/imbue/certify_command.cc apps/imbue/sweep_command.cc)
 set_target_properties(imbue_cli PROPERTIES OUTPUT_NAME imbue)
 target_link_libraries(imbue_cli PRIVATE imbue CLI11::CLI11)
 if(IMBUE_MPI)

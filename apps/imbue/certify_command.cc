@@ -1,4 +1,7 @@
-#include "certify_command.h"
+// `imbue certify RUN_DIR`: whether each agent's forbidden actions stay below
+// delta in every state (imbue/analysis/certify.h, docs/certify.md).
+#include "cli.h"
+#include "commands.h"
 
 #include <algorithm>
 #include <charconv>
@@ -19,13 +22,6 @@
 
 namespace imbue::cli {
 namespace {
-
-constexpr int kBadInput = 2;
-
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "imbue: error: %s\n", message.c_str());
-  return kBadInput;
-}
 
 bool ParseDouble(std::string_view text, double* value) {
   const char* end = text.data() + text.size();
@@ -157,7 +153,8 @@ CLI::App* AddCertifyCommand(CLI::App& app, CertifyArgs* args) {
   return certify;
 }
 
-int RunCertifyCommand(CertifyArgs args) {
+int RunCertifyCommand(const CertifyArgs& given) {
+  CertifyArgs args = given;  // delta resolved from the run's contract below.
   StatusOr<LoadedRun> run = LoadRunDirectory(args.run_dir);
   if (!run.ok()) return Fail(run.message());
   const RunConfig& config = run->config;

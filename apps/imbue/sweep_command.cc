@@ -1,4 +1,7 @@
-#include "sweep_command.h"
+// `imbue sweep` and `imbue report`: the command line's side of sweeps
+// (imbue/sweep/sweep.h), on one machine or on many under mpirun.
+#include "cli.h"
+#include "commands.h"
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -29,13 +32,6 @@ namespace imbue::cli {
 namespace {
 
 namespace fs = std::filesystem;
-
-constexpr int kBadInput = 2;
-
-int Fail(const std::string& message) {
-  std::fprintf(stderr, "imbue: error: %s\n", message.c_str());
-  return kBadInput;
-}
 
 const char* OutcomeName(PointResult::Outcome outcome) {
   switch (outcome) {
@@ -264,9 +260,7 @@ void Work(const SweepSpec& spec, const std::string& out, const PointRunOptions& 
 
 #endif  // IMBUE_WITH_MPI
 
-}  // namespace
-
-int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_stop) {
+int RunSweep(const SweepArgs& args, const std::function<bool()>& should_stop) {
   std::vector<ConfigOverride> sets;
   for (const std::string& text : args.sets) {
     const StatusOr<ConfigOverride> parsed = ParseOverride(text);
@@ -395,7 +389,56 @@ int RunSweepCommand(const SweepArgs& args, const std::function<bool()>& should_s
   return finish(RunLocally(spec, args, out, options));
 }
 
-int RunReportCommand(const ReportArgs& args, const std::string& plot_script) {
+}  // namespace
+
+CLI::App* AddSweepCommand(CLI::App& app, SweepArgs* args) {
+  CLI::App* sweep = app.add_subcommand(
+      "sweep", "Train and evaluate a base config at every point of a grid of config values (a sweep file:\n"
+               "base, [set], [axes], [[zip]], [eval]). Finished points are never run again, interrupted ones\n"
+               "resume, failed ones are recorded and retried on the next start. Under mpirun the ranks share\n"
+               "the points (rank 0 hands them out).");
+  sweep->add_option("sweep", args->sweep_path, "The sweep file, e.g. configs/sweeps/price-of-character.toml")
+      ->required();
+  sweep->add_option("--out", args->out, "The sweep directory (default runs/sweeps/NAME)");
+  AddIntegerOption(sweep, "--jobs", &args->jobs, 1, 1024, "Points run side by side on this machine");
+  sweep->add_option("--set", args->sets, "Override a key in every point, e.g. --set train.iterations=50")
+      ->take_all();
+  sweep->add_flag("--oversubscribe", args->oversubscribe,
+                  "Allow more busy threads (jobs x threads per run) than cores");
+  AddIntegerOption(sweep, "--index", &args->index, 0, 100000000,
+                   "Run only point I (0-based), e.g. --index $SLURM_ARRAY_TASK_ID in a Slurm job array");
+  sweep->add_flag("--rerun-changed", args->rerun_changed,
+                  "Train again, from their start, the points whose directories hold a run of other settings\n"
+                  "(without it such a point refuses the sweep, naming the first setting that differs)");
+  sweep->add_flag("--list", args->list, "List the points with their state; run nothing");
+  sweep->add_flag("--quiet,-q", args->quiet, "Report only failures and the summary");
+  return sweep;
+}
+
+CLI::App* AddReportCommand(CLI::App& app, ReportArgs* args) {
+  CLI::App* report = app.add_subcommand(
+      "report", "Tables (CSV and Markdown) of a sweep's runs and of its settings over seeds (mean, 95% CI),\n"
+                "and its figures: the price of character (return against the distance to the prior, the\n"
+                "Pareto front marked) and each measure against lambda per regularizer.");
+  report->add_option("sweep_dir", args->sweep_dir, "A directory written by 'imbue sweep'")->required();
+  report->add_option("--out", args->out, "Where the tables and figures go (default SWEEP_DIR/report)");
+  report->add_flag("--no-figures", args->no_figures, "Tables only");
+  return report;
+}
+
+int RunSweepCommand(const SweepArgs& args) {
+  InstallStopHandlers();
+  const int code = RunSweep(args, [] { return StopSignal() != 0; });
+  return StopSignal() != 0 ? 128 + StopSignal() : code;
+}
+
+int RunReportCommand(const ReportArgs& args) {
+  std::string plot_script;
+  if (!args.no_figures) {
+    std::string error;
+    plot_script = FindPlotScript(args.argv0, &error);
+    if (plot_script.empty()) return Fail(error);
+  }
   const std::string out = args.out.empty() ? (fs::path(args.sweep_dir) / "report").string() : args.out;
   const StatusOr<SweepReport> report = BuildSweepReport(args.sweep_dir);
   if (!report.ok()) return Fail(report.message());
