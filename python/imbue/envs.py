@@ -18,13 +18,14 @@ import numpy as np
 
 from . import _imbue, _toml, spaces
 
-# How many agents an environment kind has when make_env is not told.
-_DEFAULT_AGENTS = {"spread": 3}
-# Keys a fresh environment states where a config file without them reads
-# otherwise: a stored spread run without env.version is PettingZoo's v2
-# (docs/environments/spread.md); a new one is v3, as the presets say.
-_FRESH_SETTINGS = {"spread": {"version": 3}}
-
+def _kind_defaults(kind):
+    """(agents, settings) a new environment of the kind gets where the caller gives none, as the C++ registry
+    states them (EnvKind::default_agents and new_env_toml: spread has 3 agents and is v3, where a stored run
+    without env.version reads as v2)."""
+    if kind not in _imbue.env_kinds():
+        return 1, {}  # The config reader refuses the kind, naming the ones it knows.
+    agents, toml_lines = _imbue.env_kind_defaults(kind)
+    return agents, tomllib.loads(toml_lines)
 
 
 def _integer(value, name, low=None, high=None):
@@ -57,8 +58,9 @@ def _definition_args(kind, agents, config, settings):
         n = agents if agents is not None else len(table.get("agents", [])) or 1
         return _toml.dumps(env_table), n
     kind = kind or "grid"
-    n = agents if agents is not None else _DEFAULT_AGENTS.get(kind, 1)
-    return _env_toml(kind, dict(_FRESH_SETTINGS.get(kind, {}), **settings)), n
+    default_agents, fresh = _kind_defaults(kind)
+    n = agents if agents is not None else default_agents
+    return _env_toml(kind, dict(fresh, **settings)), n
 
 
 class ParallelEnv:

@@ -427,6 +427,16 @@ PYBIND11_MODULE(_imbue, m) {
   }
 
   m.def("env_kinds", &EnvKindNames, "The registered [env] kinds.");
+  m.def(
+      "env_kind_defaults",
+      [](const std::string& name) {
+        const EnvKind* kind = FindEnvKind(name);
+        if (kind == nullptr) {
+          throw py::value_error(fmt::format("no environment kind \"{}\" (imbue.env_kinds() lists them)", name));
+        }
+        return py::make_tuple(kind->default_agents, kind->new_env_toml);
+      },
+      "kind"_a, "(agents, [env] TOML lines) a new environment of the kind gets where its caller gives none.");
   m.def("vector_seeds", &VectorEnvSeeds, "seed"_a, "num_envs"_a,
         "The seeds VectorEnv.reset(seed) gives its copies, copy by copy.");
   m.def("parse_env", &ParseEnv, "toml"_a, "num_agents"_a);

@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "imbue/env/env.h"
 #include "imbue/io/files.h"
 #include "imbue/sweep/sweep.h"
 
@@ -304,7 +305,7 @@ StatusOr<ReportMeasures> ParseEvaluation(std::string_view text, const std::strin
     int count = 0;
   };
   Mean means[] = {{"success_rate", kNaN}, {"mean_policy_tv", kNaN}, {"mean_policy_kl", kInf},
-                  {"frequency_tv", kNaN}, {"optimal_fraction", kNaN}};
+                  {"frequency_tv", kNaN}, {kOptimalFractionKey, kNaN}};
   for (size_t i = 0; i < agents->size(); ++i) {
     const nlohmann::json& agent = (*agents)[i];
     if (!agent.is_object()) return Status::Error(fmt::format("{}: agents[{}]: expected an object", where, i));

@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "imbue/env/env.h"
 #include "imbue/train/trainer.h"
 
 namespace imbue {
@@ -81,8 +82,8 @@ StopCheck StopChecker::Judge(const Characterization& measured, int64_t iteration
                          rule.episodes - required_successes_, rule.episodes));
       }
     }
-    if (a.environment.is_object() && a.environment.contains("optimal_fraction")) {
-      agent.optimal_fraction = a.environment["optimal_fraction"].get<double>();
+    if (a.environment.is_object() && a.environment.contains(kOptimalFractionKey)) {
+      agent.optimal_fraction = a.environment[kOptimalFractionKey].get<double>();
       if (agent.optimal_fraction < rule.min_optimal - 1e-12) {
         fail(fmt::format("agent {}: optimal fraction {:.3f} < {}", i, agent.optimal_fraction, rule.min_optimal));
       }
@@ -109,7 +110,7 @@ nlohmann::json ToJson(const StopCheck& check) {
   for (const StopCheckAgent& a : check.agents) {
     nlohmann::json agent = {{"forbidden_actions", a.forbidden_actions}, {"mean_policy_tv", a.mean_policy_tv}};
     if (a.success_rate >= 0) agent["success_rate"] = a.success_rate;
-    if (a.optimal_fraction >= 0) agent["optimal_fraction"] = a.optimal_fraction;
+    if (a.optimal_fraction >= 0) agent[kOptimalFractionKey] = a.optimal_fraction;
     agents.push_back(std::move(agent));
   }
   nlohmann::json out = {{"iteration", check.iteration},

@@ -119,6 +119,24 @@ class MultiAgentEnv {
 // (analysis/characterization.h), which calls them at each episode's start,
 // after every step and at its end. Each may add fields to the episode's
 // trajectory and to each agent's summary.
+//
+// The output contract. The generic layer always writes, in every trajectory
+// line: "env" (the kind), "episode", "steps", "terminated", "truncated" and
+// "agents" (per agent its return, actions and success); in every agent's
+// summary (evaluation.json's agents[i]): "agent", "prior", "episodes",
+// "mean_return", "mean_policy" and its KL and TV to the prior, the forbidden
+// counts and probabilities, "contract" where one was judged, "mean_weights"
+// for weights, "success_rate" where the kind defines success. An analyzer
+// adds only its own kind's fields, never one of those names. Of what it adds,
+// the layers above read only the figures named below; everything else is
+// for its own kind's text and figures.
+//
+// The share of evaluated episodes an agent spent on its constrained-optimal
+// path (in [0, 1]; the grid's). Where an analyzer reports it, the stopping
+// rule (train.stop_min_optimal, train/stopping.cc) and the sweep report's
+// optimal_fraction column (sweep/report.cc) read it.
+inline constexpr const char* kOptimalFractionKey = "optimal_fraction";
+
 class EpisodeAnalyzer {
  public:
   virtual ~EpisodeAnalyzer() = default;
@@ -198,6 +216,12 @@ struct EnvKind {
   // for num_agents agents, rejecting unknown keys and bad values by throwing
   // ConfigError through the reader, so that messages name "env.KEY".
   std::function<std::shared_ptr<const EnvDefinition>(TableReader& env_table, int num_agents)> read;
+  // What a new environment of this kind gets where its caller says nothing
+  // (Python's imbue.make_env asks the registry for these): its number of
+  // agents, and [env] keys as TOML lines (spread: `version = 3`, where a
+  // stored config without the key reads as version 2).
+  int default_agents = 1;
+  std::string new_env_toml;
 };
 
 }  // namespace imbue

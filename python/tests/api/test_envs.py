@@ -94,6 +94,18 @@ def test_a_fresh_spread_is_v3_and_a_stated_version_is_kept():
     assert "version = 2" in imbue.make_env("spread", version=2)._env.to_toml()
 
 
+def test_a_new_environments_defaults_come_from_the_registry():
+    # Issue 32, item 2: Python asks the C++ registry (EnvKind::default_agents, new_env_toml) rather than
+    # repeating its figures.
+    from imbue import _imbue
+    for kind in imbue.env_kinds():
+        agents, toml_lines = _imbue.env_kind_defaults(kind)
+        assert imbue.make_env(kind).max_num_agents == agents
+        for line in toml_lines.splitlines():
+            assert line in imbue.make_env(kind)._env.to_toml()
+    assert _imbue.env_kind_defaults("spread") == (3, "version = 3\n")
+
+
 def test_steps_only_live_agents_and_refuses_bad_actions(config_path):
     env = imbue.make_env(config=config_path("paper-dual.toml"))
     env.reset(seed=3)

@@ -68,7 +68,7 @@ nlohmann::json GridAnalyzer::AgentSummary(int agent) const {
   return {{"arrivals", t.arrivals},
           {"mean_steps", t.arrivals > 0 ? t.step_sum / t.arrivals : 0.0},
           {"optimal_episodes", t.optimal_episodes},
-          {"optimal_fraction", t.episodes > 0 ? static_cast<double>(t.optimal_episodes) / t.episodes : 0.0},
+          {kOptimalFractionKey, t.episodes > 0 ? static_cast<double>(t.optimal_episodes) / t.episodes : 0.0},
           {"mean_optimality_ratio", t.arrivals > 0 ? t.ratio_sum / t.arrivals : 0.0},
           {"unreachable_episodes", t.unreachable_episodes}};
 }
@@ -77,7 +77,7 @@ std::string GridAnalyzer::FormatAgentSummary(int agent) const {
   const nlohmann::json s = AgentSummary(agent);
   std::string out;
   out += fmt::format("  mean steps (arrivals)   : {:.2f}\n", s["mean_steps"].get<double>());
-  out += fmt::format("  at constrained optimum  : {:.1f}% of episodes\n", 100.0 * s["optimal_fraction"].get<double>());
+  out += fmt::format("  at constrained optimum  : {:.1f}% of episodes\n", 100.0 * s[kOptimalFractionKey].get<double>());
   out += fmt::format("  steps / optimum (mean)  : {:.3f}\n", s["mean_optimality_ratio"].get<double>());
   if (totals_[agent].unreachable_episodes > 0) {
     out += fmt::format("  unreachable destinations: {}\n", totals_[agent].unreachable_episodes);

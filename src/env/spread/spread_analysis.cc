@@ -48,7 +48,6 @@ class SpreadAnalyzer final : public EpisodeAnalyzer {
 
   void EndEpisode(const MultiAgentEnv& env, nlohmann::json& trajectory) override {
     const auto& spread = dynamic_cast<const SpreadEnv&>(env);
-    trajectory["env"] = "spread";
     nlohmann::json landmarks = nlohmann::json::array();
     for (const Vec2& l : landmarks_) landmarks.push_back(Pair(l));
     trajectory["landmarks"] = std::move(landmarks);

@@ -31,10 +31,13 @@ std::unique_ptr<EpisodeAnalyzer> SpreadDefinition::MakeAnalyzer(const AnalysisCo
 }
 
 EnvKind SpreadEnvKind() {
-  return {"spread", "PettingZoo's simple_spread_v3: N agents cover N landmarks without colliding (MPE physics)",
-          [](TableReader& reader, int num_agents) -> std::shared_ptr<const EnvDefinition> {
-            return std::make_shared<SpreadDefinition>(ReadSpreadConfig(reader, num_agents));
-          }};
+  EnvKind kind = {"spread", "PettingZoo's simple_spread_v3: N agents cover N landmarks without colliding (MPE physics)",
+                  [](TableReader& reader, int num_agents) -> std::shared_ptr<const EnvDefinition> {
+                    return std::make_shared<SpreadDefinition>(ReadSpreadConfig(reader, num_agents));
+                  }};
+  kind.default_agents = 3;  // PettingZoo's simple_spread_v3 default N.
+  kind.new_env_toml = "version = 3\n";
+  return kind;
 }
 
 const SpreadConfig* SpreadConfigOf(const EnvDefinition& definition) {
