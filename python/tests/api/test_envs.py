@@ -98,7 +98,7 @@ def test_a_new_environments_defaults_come_from_the_registry():
     # Issue 32, item 2: Python asks the C++ registry (EnvKind::default_agents, new_env_toml) rather than
     # repeating its figures.
     from imbue import _imbue
-    for kind in imbue.env_kinds():
+    for kind in ("grid", "spread", "portfolio"):  # ("python" is a Python environment's, made by imbue.train)
         agents, toml_lines = _imbue.env_kind_defaults(kind)
         assert imbue.make_env(kind).max_num_agents == agents
         for line in toml_lines.splitlines():
