@@ -16,7 +16,6 @@
 
 #include "imbue/analysis/certify.h"
 #include "imbue/env/grid/grid_config.h"
-#include "imbue/env/spread/spread_config.h"
 #include "imbue/io/files.h"
 #include "imbue/train/run.h"
 
@@ -29,24 +28,17 @@ bool ParseDouble(std::string_view text, double* value) {
   return parsed.ec == std::errc() && parsed.ptr == end;
 }
 
-// --box: "episode" or "start" (spread's bounds over a whole episode, or at
-// its reset), a JSON file {"lo": [...], "hi": [...]}, or "LO:HI,LO:HI,..."
-// (one pair per observation dimension, or one pair for all of them).
+// --box: "episode" or "start" (the environment's own bounds over a whole
+// episode, or at its reset: EnvDefinition::ObservationBounds), a JSON file
+// {"lo": [...], "hi": [...]}, or "LO:HI,LO:HI,..." (one pair per observation
+// dimension, or one pair for all of them).
 Status ReadBox(const std::string& text, const RunConfig& config, int dims, ObservationBox* box, std::string* source) {
   std::vector<double> lo, hi;
-  const SpreadConfig* spread = SpreadConfigOf(*config.env);
   if (text.empty() || text == "episode" || text == "start") {
-    if (spread == nullptr) {
-      return Status::Error(fmt::format("environment \"{}\" documents no observation bounds: give the box with --box "
-                                       "FILE.json or --box LO:HI,LO:HI,...",
-                                       config.env->kind()));
+    const Status bounds = config.env->ObservationBounds(text == "start", &lo, &hi, source);
+    if (!bounds.ok()) {
+      return Status::Error(bounds.message() + ": give the box with --box FILE.json or --box LO:HI,LO:HI,...");
     }
-    const bool start = text == "start";
-    SpreadObservationBounds(*spread, start ? 1 : spread->max_cycles, &lo, &hi);
-    *source = start ? "spread's observations at an episode's reset (SpreadObservationBounds, 1 step)"
-                    : fmt::format("every observation spread's rules allow within an episode of {} steps "
-                                  "(SpreadObservationBounds; the plane itself is unbounded)",
-                                  spread->max_cycles);
   } else if (std::filesystem::is_regular_file(text)) {
     const StatusOr<std::string> contents = ReadFile(text);
     if (!contents.ok()) return Status::Error(contents.message());

@@ -199,6 +199,16 @@ class EnvDefinition {
   virtual StatusOr<std::string> OracleReport(const AnalysisContext&) const {
     return Status::Error(fmt::format("environment kind \"{}\" has no oracle", kind()));
   }
+  // `imbue certify` over continuous observations: per observation entry, the
+  // bounds of every value the environment's rules allow within an episode (or
+  // at its reset, where at_reset), one box for every agent; *source says how
+  // they were found, for the report. An error where the kind documents none:
+  // the user then gives the box.
+  virtual Status ObservationBounds(bool at_reset, std::vector<double>* lo, std::vector<double>* hi,
+                                   std::string* source) const {
+    (void)at_reset, (void)lo, (void)hi, (void)source;
+    return Status::Error(fmt::format("environment \"{}\" documents no observation bounds", kind()));
+  }
 
   // Batched stepping (env/env_batch.h), what VectorEnv runs on: blocks.copies
   // copies stepping straight into the caller's blocks. The default is the

@@ -30,6 +30,16 @@ std::unique_ptr<EpisodeAnalyzer> SpreadDefinition::MakeAnalyzer(const AnalysisCo
   return MakeSpreadAnalyzer(config_);
 }
 
+Status SpreadDefinition::ObservationBounds(bool at_reset, std::vector<double>* lo, std::vector<double>* hi,
+                                           std::string* source) const {
+  SpreadObservationBounds(config_, at_reset ? 1 : config_.max_cycles, lo, hi);
+  *source = at_reset ? "spread's observations at an episode's reset (SpreadObservationBounds, 1 step)"
+                     : fmt::format("every observation spread's rules allow within an episode of {} steps "
+                                   "(SpreadObservationBounds; the plane itself is unbounded)",
+                                   config_.max_cycles);
+  return OkStatus();
+}
+
 EnvKind SpreadEnvKind() {
   EnvKind kind = {"spread", "PettingZoo's simple_spread_v3: N agents cover N landmarks without colliding (MPE physics)",
                   [](TableReader& reader, int num_agents) -> std::shared_ptr<const EnvDefinition> {

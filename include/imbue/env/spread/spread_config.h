@@ -24,6 +24,9 @@ class SpreadDefinition final : public EnvDefinition {
   // Each agent heads for its landmark under the least-total-distance
   // assignment (src/env/spread/spread_scripted.cc).
   ScriptedPolicy MakeScriptedPolicy() const override;
+  // SpreadObservationBounds over max_cycles steps (1 at the reset).
+  Status ObservationBounds(bool at_reset, std::vector<double>* lo, std::vector<double>* hi,
+                           std::string* source) const override;
   const SpreadConfig& config() const { return config_; }
 
  private:
