@@ -15,7 +15,9 @@
 #include <nlohmann/json.hpp>
 
 #include "imbue/core/rng.h"
+#include "imbue/config/config.h"
 #include "imbue/env/spread/spread.h"
+#include "imbue/env/spread/spread_config.h"
 #include "imbue/nn/matmul.h"
 #include "test_util.h"
 
@@ -350,6 +352,25 @@ TEST(SpreadObservationBounds, HoldEveryObservationOfRandomEpisodes) {
       env.Step(actions);
     }
   }
+}
+
+// The seam's hook gives what the spread function gives; a kind that
+// documents no bounds says so, naming itself.
+TEST(SpreadObservationBounds, AreTheEnvironmentsOwnThroughTheSeam) {
+  SpreadConfig config;
+  std::vector<double> lo, hi, seam_lo, seam_hi;
+  SpreadObservationBounds(config, config.max_cycles, &lo, &hi);
+  const SpreadDefinition spread(config);
+  std::string source;
+  ASSERT_TRUE(spread.ObservationBounds(false, &seam_lo, &seam_hi, &source).ok());
+  EXPECT_EQ(seam_lo, lo);
+  EXPECT_EQ(seam_hi, hi);
+  EXPECT_NE(source.find("25 steps"), std::string::npos) << source;
+  const StatusOr<RunConfig> portfolio = LoadRunConfig(std::string(IMBUE_SOURCE_DIR) + "/configs/advisors.toml");
+  ASSERT_TRUE(portfolio.ok()) << portfolio.message();
+  const Status none = portfolio->env->ObservationBounds(false, &lo, &hi, &source);
+  ASSERT_FALSE(none.ok());
+  EXPECT_NE(none.message().find("environment \"portfolio\" documents no observation bounds"), std::string::npos);
 }
 
 #ifdef IMBUE_CLI_PATH
