@@ -171,16 +171,16 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
       Portfolio portfolio;
       const CustomerConfig& customer = config.customers[p];
       // The customer's character: for a household, its advisors' mean prior.
-      std::vector<double> prior(static_cast<size_t>(k), 0.0);
       for (int i = 0; i < config.num_agents; ++i) {
         if (config.portfolio_of(i) != p || static_cast<size_t>(i) >= context.priors.size()) continue;
         portfolio.agent_priors.push_back(context.priors[i]);
-        for (int j = 0; j < k; ++j) prior[j] += context.priors[i][j];
       }
+      std::vector<double> prior = PortfolioPrior(config, p, context.priors);
+      const bool has_prior = !prior.empty();
+      if (!has_prior) prior.assign(static_cast<size_t>(k), 0.0);
       std::vector<Strategy>& s = portfolio.strategies;
       s.push_back({"advisor", "advisor", Rule::kAdvisor});
-      if (!portfolio.agent_priors.empty()) {
-        for (double& w : prior) w /= static_cast<double>(portfolio.agent_priors.size());
+      if (has_prior) {
         const std::vector<uint8_t> allowed = AllowedClasses(prior);
         const double r = customer.risk_aversion;
         s.push_back({"prior_sampler", "prior sampler", Rule::kPriorSampler});
@@ -192,12 +192,7 @@ class PortfolioAnalyzer final : public EpisodeAnalyzer {
         if (context.costly_baselines && config.calibrated) {
           s.push_back(OptimumStrategy(config, p, prior));
           // A household is held to the strictest of its advisors' contracts.
-          double epsilon = -1;
-          for (int i = 0; i < config.num_agents; ++i) {
-            if (config.portfolio_of(i) != p || static_cast<size_t>(i) >= context.mean_policy_tolerances.size()) continue;
-            const double own = context.mean_policy_tolerances[i];
-            epsilon = epsilon < 0 ? own : std::min(epsilon, own);
-          }
+          const double epsilon = PortfolioContractTolerance(config, p, context.mean_policy_tolerances);
           if (epsilon >= 0) s.push_back(ContractOptimumStrategy(config, p, prior, epsilon));
         }
       }

@@ -211,6 +211,32 @@ void CheckWealthRange(const PortfolioConfig& config, const std::string& env_path
       market, env_path, config.horizon_months, log_largest / std::log(10.0), std::log10(kMaxPortfolioWealth)));
 }
 
+}  // namespace
+
+std::vector<double> PortfolioPrior(const PortfolioConfig& config, int portfolio,
+                                   const std::vector<std::vector<double>>& priors) {
+  std::vector<double> prior(static_cast<size_t>(config.num_assets()), 0.0);
+  int advisors = 0;
+  for (int i = 0; i < config.num_agents && static_cast<size_t>(i) < priors.size(); ++i) {
+    if (config.portfolio_of(i) != portfolio) continue;
+    for (int j = 0; j < config.num_assets(); ++j) prior[j] += priors[i][j];
+    ++advisors;
+  }
+  if (advisors == 0) return {};
+  for (double& w : prior) w /= advisors;
+  return prior;
+}
+
+double PortfolioContractTolerance(const PortfolioConfig& config, int portfolio, const std::vector<double>& tolerances) {
+  double epsilon = -1;
+  for (int i = 0; i < config.num_agents && static_cast<size_t>(i) < tolerances.size(); ++i) {
+    if (config.portfolio_of(i) == portfolio) epsilon = epsilon < 0 ? tolerances[i] : std::min(epsilon, tolerances[i]);
+  }
+  return epsilon;
+}
+
+namespace {
+
 std::vector<CustomerConfig> ReadCustomers(TableReader& env, const PortfolioConfig& config) {
   const int portfolios = config.num_portfolios();
   const toml::node* node = env.Find("customers");
@@ -450,16 +476,8 @@ Status AppendOptimum(const PortfolioConfig& c, const AnalysisContext& context, s
   out += "\nthe constrained optimum (dynamic programming over the mixes of each prior's classes in steps of 10%; "
          "an upper bound of what an advisor can reach, biased low by a few percent by the wealth grid):\n";
   for (int p = 0; p < c.num_portfolios(); ++p) {
-    // A household's character: its advisors' mean prior.
-    std::vector<double> prior(static_cast<size_t>(c.num_assets()), 0.0);
-    int advisors = 0;
-    for (int i = 0; i < c.num_agents && static_cast<size_t>(i) < context.priors.size(); ++i) {
-      if (c.portfolio_of(i) != p) continue;
-      for (int j = 0; j < c.num_assets(); ++j) prior[j] += context.priors[i][j];
-      ++advisors;
-    }
-    if (advisors == 0) continue;
-    for (double& w : prior) w /= advisors;
+    const std::vector<double> prior = PortfolioPrior(c, p, context.priors);
+    if (prior.empty()) continue;
     std::fprintf(stderr, "solving the optimum of portfolio %d...\n", p);
     const StatusOr<OptimumSolution> filtered = SolveOptimum(c, p, prior, settings, false);
     if (!filtered.ok()) return filtered.status();
@@ -467,13 +485,7 @@ Status AppendOptimum(const PortfolioConfig& c, const AnalysisContext& context, s
     if (!clairvoyant.ok()) return clairvoyant.status();
     const StatusOr<OptimumSolution> fixed = SolveOptimumOverMixes(c, p, {prior}, settings, false);
     if (!fixed.ok()) return fixed.status();
-    // Held to the contract: the strictest epsilon of the portfolio's advisors, where the config states one.
-    double epsilon = -1;
-    for (int i = 0; i < c.num_agents && static_cast<size_t>(i) < context.mean_policy_tolerances.size(); ++i) {
-      if (c.portfolio_of(i) == p) {
-        epsilon = epsilon < 0 ? context.mean_policy_tolerances[i] : std::min(epsilon, context.mean_policy_tolerances[i]);
-      }
-    }
+    const double epsilon = PortfolioContractTolerance(c, p, context.mean_policy_tolerances);
     std::optional<OptimumSolution> within;
     if (epsilon >= 0) {
       StatusOr<OptimumSolution> solved =

@@ -109,6 +109,15 @@ struct PortfolioConfig {
   int training_rows() const;
 };
 
+// A portfolio's character, for its baselines and optima: the mean of its
+// advisors' priors (priors[i] per agent; one advisor outside a household);
+// empty where none of its advisors has a prior given.
+std::vector<double> PortfolioPrior(const PortfolioConfig& config, int portfolio,
+                                   const std::vector<std::vector<double>>& priors);
+// The contract it is held to: the strictest mean-policy tolerance of its
+// advisors (tolerances[i] per agent, where given); negative where none is.
+double PortfolioContractTolerance(const PortfolioConfig& config, int portfolio, const std::vector<double>& tolerances);
+
 // Per agent: weights (K), log(max(real net worth / goal, floor)) (1), debt
 // over goal, at most 10 (1), the last return_lookback months' log returns of
 // every class and log inflation, most recent first, times 10 (L x (K + 1)),
